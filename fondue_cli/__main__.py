@@ -1,0 +1,3 @@
+from fondue_cli.cli import main
+
+main()

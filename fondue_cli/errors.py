@@ -1,0 +1,84 @@
+"""User-facing errors: what is wrong, where (file:line:column), and what would be right.
+
+Every stage that reads user input collects *all* its mistakes in a :class:`Diagnostics`
+and raises one :class:`FondueError` carrying them, so that a user fixes a task file in one
+round instead of one error per run. The CLI prints them and exits non-zero; nothing the
+user did wrong ever ends in a traceback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A place in a file: 1-based line and column, as editors count them."""
+
+    file: str
+    line: int
+    column: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One mistake: ``message`` says what is wrong, ``hint`` what would be right."""
+
+    message: str
+    mark: Mark | None = None
+    hint: str | None = None
+    file: str | None = None  # when there is a file but no position in it
+
+    def __str__(self) -> str:
+        where = str(self.mark) if self.mark else (self.file or "")
+        text = f"{where}: error: {self.message}" if where else f"error: {self.message}"
+        if self.hint:
+            text += f"\n    hint: {self.hint}"
+        return text
+
+
+class FondueError(Exception):
+    """An error the user can act on. ``exit_code`` is what the CLI returns.
+
+    Exit codes: 2 = bad input (task file, options), 3 = infeasible plan,
+    4 = run stopped, 1 = anything else the user must fix (missing tool, port gone).
+    """
+
+    def __init__(self, diagnostics: Iterable[Diagnostic] | str, exit_code: int = 2):
+        if isinstance(diagnostics, str):
+            diagnostics = [Diagnostic(diagnostics)]
+        self.diagnostics: list[Diagnostic] = list(diagnostics)
+        self.exit_code = exit_code
+        super().__init__("\n".join(str(d) for d in self.diagnostics))
+
+
+@dataclass
+class Diagnostics:
+    """Collects mistakes while a stage goes on; :meth:`raise_if_any` ends the stage."""
+
+    file: str | None = None
+    items: list[Diagnostic] = field(default_factory=list)
+
+    def error(self, message: str, mark: Mark | None = None, hint: str | None = None) -> None:
+        self.items.append(Diagnostic(message, mark, hint, None if mark else self.file))
+
+    def extend(self, other: Iterable[Diagnostic]) -> None:
+        self.items.extend(other)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def raise_if_any(self, exit_code: int = 2) -> None:
+        if self.items:
+            items = sorted(
+                self.items,
+                key=lambda d: (d.mark.line, d.mark.column) if d.mark else (1 << 30, 0),
+            )
+            raise FondueError(items, exit_code)
