@@ -1,0 +1,42 @@
+"""The Franka Panda robot model shared by every stage of fondue.
+
+* :mod:`.panda`: the URDF (``example-robot-data``, Gaz et al. 2019 inertias), READY_Q,
+  joint names, Franka's published limits, the tool frame, a PyBullet-loadable URDF copy;
+* :mod:`.model`: :class:`PandaModel`, Pinocchio kinematics and dynamics of the 7-DoF arm
+  with locked fingers (thesis 2.1.2–2.1.3): FK, J, J̇q̇, M, h, g, Λ, μ, p, weighted J⁺, N;
+* :mod:`.reach`: :func:`check_pose`, is a tool pose within the arm's reach.
+"""
+
+from .model import (
+    DEFAULT_DAMPING,
+    DEFAULT_FINGER_POSITION,
+    Damping,
+    JointLimits,
+    PANDA_LIMITS,
+    PandaModel,
+    nullspace,
+    torque_nullspace,
+    weighted_pinv,
+)
+from .panda import JOINT_NAMES, READY_Q, TOOL_FRAME, pybullet_urdf_path, urdf_path
+from .reach import Reach, check_pose, reach_radius
+
+__all__ = [
+    "DEFAULT_DAMPING",
+    "DEFAULT_FINGER_POSITION",
+    "Damping",
+    "JOINT_NAMES",
+    "JointLimits",
+    "PANDA_LIMITS",
+    "PandaModel",
+    "READY_Q",
+    "Reach",
+    "TOOL_FRAME",
+    "check_pose",
+    "nullspace",
+    "pybullet_urdf_path",
+    "reach_radius",
+    "torque_nullspace",
+    "urdf_path",
+    "weighted_pinv",
+]
