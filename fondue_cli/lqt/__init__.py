@@ -1,0 +1,1 @@
+"""Linear Quadratic Tracking (thesis 2.2): systems, batch, dynamic programming, QP."""
