@@ -1,0 +1,1 @@
+"""What fondue writes for people and programs: plan files, summaries, plots."""

@@ -1,0 +1,98 @@
+"""The plan file of `fondue plan -o plan.json` (docs/plan-file.md, spec task-format.md).
+
+Keys fixed by the spec: fondue, task, dt, duration, system, arms.<name>.{t, position,
+velocity, orientation, angular_velocity}, constraints[{index, type, t, residual,
+satisfied}], solver{status, iterations, seconds}. fondue adds more keys beside them
+(knot_dt, resolution, acceleration, per-constraint arms/window/margin/line, boundary
+residuals, solver details, cost), never changing the fixed ones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from fondue_cli.planning.plan import Plan
+from fondue_cli.planning.report import ItemReport
+
+PLAN_FILE_VERSION = 1
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def item_json(r: ItemReport) -> dict:
+    d = {
+        "type": r.type,
+        "t": _finite(r.t),
+        "residual": float(r.residual),
+        "satisfied": bool(r.satisfied),
+        "arms": list(r.arms),
+    }
+    if r.index is not None:
+        d = {"index": r.index, **d}
+    if r.window is not None:
+        d["window"] = [float(r.window[0]), float(r.window[1])]
+    if r.margin is not None:
+        d["margin"] = float(r.margin)
+    if r.line is not None:
+        d["line"] = r.line
+    for k, v in r.details.items():
+        d[k] = v
+    return d
+
+
+def plan_dict(plan: Plan, knots: bool = False) -> dict:
+    """The plan file as a dict; ``knots`` selects knot resolution instead of the control rate."""
+    task = plan.task
+    arms = {}
+    for name, ap in plan.arms.items():
+        tr = ap.knots if knots else ap.samples
+        arms[name] = {
+            "t": tr.t.tolist(),
+            "position": tr.position.tolist(),
+            "velocity": tr.velocity.tolist(),
+            "acceleration": tr.acceleration.tolist(),
+            "orientation": tr.orientation.tolist(),
+            "angular_velocity": tr.angular_velocity.tolist(),
+        }
+    s = plan.solver
+    return {
+        "fondue": PLAN_FILE_VERSION,
+        "task": task.name,
+        "dt": task.dt,
+        "duration": task.duration,
+        "system": task.system,
+        "knot_dt": task.knot_dt,
+        "resolution": "knots" if knots else "control",
+        "arms": arms,
+        "constraints": [item_json(r) for r in plan.constraints],
+        "boundary": [item_json(r) for r in plan.items if r.key[0] in ("start", "goal")],
+        "solver": {
+            "status": s.status,
+            "iterations": s.iterations,
+            "seconds": s.seconds,
+            "name": "clarabel",
+            "form": s.form,
+            "build_seconds": s.build_seconds,
+            "solves": s.solves,
+            "polished": s.polished,
+            "variables": s.variables,
+            "equalities": s.equalities,
+            "inequalities": s.inequalities,
+            "groups": s.groups,
+        },
+        "cost": plan.cost,
+    }
+
+
+def write_plan(plan: Plan, path: str | Path, knots: bool = False) -> None:
+    """Write the plan file (atomically: a partial file never replaces a good one)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(plan_dict(plan, knots), f, separators=(",", ":"))
+        f.write("\n")
+    tmp.replace(path)

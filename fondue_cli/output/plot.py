@@ -1,0 +1,160 @@
+"""`fondue plan --plot plan.png`: the plan drawn for a person.
+
+Left: the 3-D path of every arm with its start, goal and constraint markers (via points,
+approach lines, meeting points, keep-out spheres, half-space planes, boxes). Right:
+position, velocity and acceleration against time, per axis, with the knots of point
+constraints marked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fondue_cli.planning.plan import Plan
+from fondue_cli.task import model as m
+
+AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")
+ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
+
+
+def plot_plan(plan: Plan, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    task = plan.task
+    fig = plt.figure(figsize=(15, 8.5), dpi=110)
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1.0), hspace=0.32, wspace=0.12)
+    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
+    axp = fig.add_subplot(gs[0, 1])
+    axv = fig.add_subplot(gs[1, 1], sharex=axp)
+    axa = fig.add_subplot(gs[2, 1], sharex=axp)
+
+    styles = ("-", "--", ":", "-.")
+    for i, (name, ap) in enumerate(plan.arms.items()):
+        color = ARM_COLORS[i % len(ARM_COLORS)]
+        s, k = ap.samples, ap.knots
+        ax3.plot(*s.position.T, color=color, lw=2, label=f"{name}")
+        ax3.scatter(*k.position[:: max(1, len(k.t) // 40)].T, color=color, s=4, alpha=0.5)
+        ax3.scatter(*s.position[0], color=color, marker="o", s=60, edgecolor="k", zorder=5)
+        ax3.scatter(*s.position[-1], color=color, marker="*", s=160, edgecolor="k", zorder=5)
+        _gripper_axes(ax3, s.position, s.orientation)
+        ls = styles[i % len(styles)]
+        for c in range(3):
+            axp.plot(s.t, s.position[:, c], ls, color=AXIS_COLORS[c], lw=1.4,
+                     label=f"{name} {'xyz'[c]}")
+            axv.plot(s.t, s.velocity[:, c], ls, color=AXIS_COLORS[c], lw=1.2)
+            axa.plot(s.t, s.acceleration[:, c], ls, color=AXIS_COLORS[c], lw=1.0,
+                     drawstyle="steps-post")
+        axv.plot(s.t, np.linalg.norm(s.velocity, axis=1), ls, color="k", lw=1.6,
+                 label=f"{name} speed")
+
+    for c in task.constraints:
+        _constraint_3d(ax3, plan, c)
+        t = getattr(c, "t", None)
+        if t is not None:
+            for ax in (axp, axv, axa):
+                ax.axvline(t, color="0.5", lw=0.8, ls=":")
+            axp.annotate(f"{c.index}:{c.type}", (t, axp.get_ylim()[1]), fontsize=7,
+                         rotation=90, va="top", ha="right", color="0.3")
+        w = getattr(c, "window", None)
+        if w is not None and (w.t0 > 0 or w.t1 < task.duration):
+            for ax in (axp, axv, axa):
+                ax.axvspan(w.t0, w.t1, color="0.85", alpha=0.4, lw=0)
+
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    _equal_3d(ax3, np.vstack([ap.samples.position for ap in plan.arms.values()]))
+    ax3.legend(loc="upper left", fontsize=8)
+    ax3.set_title("path (o start, * goal)")
+    axp.set_ylabel("position [m]")
+    axv.set_ylabel("velocity [m/s]")
+    axa.set_ylabel("accel. [m/s²]" if task.order == 2 else "(single integrator)")
+    axa.set_xlabel("time [s]")
+    axp.legend(fontsize=7, ncol=3, loc="best")
+    axv.legend(fontsize=7, loc="best")
+    for ax in (axp, axv, axa):
+        ax.grid(alpha=0.3)
+    sv = plan.solver
+    ok = "all constraints met" if plan.satisfied else "SOME CONSTRAINTS MISSED"
+    fig.suptitle(f"{task.name}: {task.duration:g} s, {task.system}, knots every "
+                 f"{task.knot_dt * 1e3:g} ms — {sv.status}, {sv.seconds * 1e3:.1f} ms, {ok}",
+                 fontsize=12)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 6, length: float = 0.04) -> None:
+    """The tool's x, y, z axes at a few samples along the path."""
+    from fondue_cli.geometry import quaternion as quat
+
+    for i in np.linspace(0, len(p) - 1, n).astype(int):
+        R = quat.to_matrix(q[i])
+        for c in range(3):
+            ax.quiver(*p[i], *(R[:, c] * length), color=AXIS_COLORS[c], lw=0.8, alpha=0.7)
+
+
+def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
+    task = plan.task
+    if isinstance(c, m.Via) and c.position is not None:
+        ax.scatter(*c.position, marker="D", s=50, color="k", zorder=6)
+        ax.text(*c.position, f" {c.index} via", fontsize=8)
+    elif isinstance(c, m.Approach):
+        goal = task.arms[c.arm].goal.position
+        pt = goal + c.distance * c.axis
+        ax.plot(*np.vstack([goal, pt]).T, color="k", lw=1, ls="--")
+        ax.scatter(*pt, marker="^", s=50, color="k", zorder=6)
+        ax.text(*pt, f" {c.index} approach", fontsize=8)
+    elif isinstance(c, m.Meet):
+        k = c.k
+        pa = plan.arms[c.arm_a].knots.position[k]
+        pb = plan.arms[c.arm_b].knots.position[k]
+        ax.plot(*np.vstack([pa, pb]).T, color="k", lw=2)
+        ax.text(*((pa + pb) / 2), f" {c.index} meet", fontsize=8)
+    elif isinstance(c, m.KeepOut):
+        u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+        xs = c.center[0] + c.radius * np.cos(u) * np.sin(v)
+        ys = c.center[1] + c.radius * np.sin(u) * np.sin(v)
+        zs = c.center[2] + c.radius * np.cos(v)
+        ax.plot_wireframe(xs, ys, zs, color="tab:red", lw=0.4, alpha=0.6)
+    elif isinstance(c, m.Halfspace):
+        pts = np.vstack([ap.samples.position for ap in plan.arms.values()])
+        lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
+        n = c.normal
+        i = int(np.argmax(np.abs(n)))
+        a, b = [j for j in range(3) if j != i]
+        A, B = np.meshgrid(np.linspace(lo[a], hi[a], 2), np.linspace(lo[b], hi[b], 2))
+        C = (c.offset - n[a] * A - n[b] * B) / n[i]
+        grid = [None, None, None]
+        grid[a], grid[b], grid[i] = A, B, C
+        ax.plot_surface(*grid, color="tab:gray", alpha=0.15)
+    elif isinstance(c, m.Box) and (c.position_min is not None or c.position_max is not None):
+        pts = np.vstack([ap.samples.position for ap in plan.arms.values()])
+        lo = np.where(np.isnan(_arr(c.position_min)), pts.min(axis=0), _arr(c.position_min))
+        hi = np.where(np.isnan(_arr(c.position_max)), pts.max(axis=0), _arr(c.position_max))
+        for e in _box_edges(lo, hi):
+            ax.plot(*e.T, color="tab:gray", lw=0.8)
+
+
+def _arr(v: np.ndarray | None) -> np.ndarray:
+    return np.full(3, np.nan) if v is None else v
+
+
+def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    edges = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.sum(corners[i] != corners[j]) == 1:
+                edges.append(corners[[i, j]])
+    return edges
+
+
+def _equal_3d(ax, pts: np.ndarray) -> None:
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.05) * 1.15
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_zlim(mid[2] - half, mid[2] + half)

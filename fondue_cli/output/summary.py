@@ -1,0 +1,68 @@
+"""The plan summary `fondue plan` prints for people."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fondue_cli.planning.plan import Plan
+from fondue_cli.planning.report import ItemReport
+
+
+def _time(r: ItemReport) -> str:
+    if r.window is not None:
+        w = f"{r.window[0]:.3f}-{r.window[1]:.3f} s"
+        return w
+    return f"{r.t:.3f} s" if r.t is not None else "-"
+
+
+def _detail(r: ItemReport) -> str:
+    parts = []
+    if r.window is not None and r.t is not None:
+        parts.append(f"worst at {r.t:.3f} s")
+    if r.margin is not None:
+        parts.append(f"margin {r.margin:.3g}")
+    d = r.details
+    if "min_distance" in d:
+        parts.append(f"min distance {d['min_distance']:.4f} m after {d['steps']} convex steps")
+    if "max_off_line_m" in d:
+        parts.append(f"off the axis line <= {d['max_off_line_m']:.1e} m")
+    return ", ".join(parts)
+
+
+def plan_summary(plan: Plan) -> str:
+    task, tl = plan.task, plan.timeline
+    lines = [
+        f"plan '{task.name}': {len(plan.arms)} arm{'s' if len(plan.arms) > 1 else ''}, "
+        f"{task.duration:g} s, {task.system}, {tl.K} knots every {task.knot_dt * 1e3:g} ms, "
+        f"{tl.N} samples every {task.dt * 1e3:g} ms"
+    ]
+    for name, ap in plan.arms.items():
+        s = ap.samples
+        path = float(np.sum(np.linalg.norm(np.diff(s.position, axis=0), axis=1)))
+        speed = float(np.max(np.linalg.norm(s.velocity, axis=1)))
+        acc = float(np.max(np.linalg.norm(s.acceleration, axis=1)))
+        goal = next(r for r in plan.items if r.key == ("goal", name))
+        lines.append(
+            f"  arm {name:<8} path {path:.3f} m, peak speed {speed:.3f} m/s, "
+            f"peak acceleration {acc:.3f} m/s^2, goal error {goal.residual:.1e}"
+        )
+    if plan.constraints:
+        lines.append("  constraints:")
+        lines.append(f"    {'#':>2}  {'type':<15} {'arms':<12} {'time':<17} {'residual':>9}  ok   line  notes")
+        for r in plan.constraints:
+            lines.append(
+                f"    {r.index:>2}  {r.type:<15} {','.join(r.arms):<12} {_time(r):<17} "
+                f"{r.residual:>9.1e}  {'yes' if r.satisfied else 'NO ':<4} "
+                f"{r.line if r.line is not None else '-':>4}  {_detail(r)}"
+            )
+    else:
+        lines.append("  constraints: none")
+    sv = plan.solver
+    lines.append(
+        f"  solver: Clarabel, {sv.form} QP, {sv.status}, {sv.iterations} iterations in "
+        f"{sv.solves} solve{'s' if sv.solves != 1 else ''} ({sv.polished} polished to the exact "
+        f"optimum), {sv.seconds:.3f} s "
+        f"(+ {sv.build_seconds:.3f} s to build), {sv.variables} variables, "
+        f"{sv.equalities} equalities, {sv.inequalities} inequalities"
+    )
+    return "\n".join(lines)

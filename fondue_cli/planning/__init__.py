@@ -1,0 +1,1 @@
+"""Planning: constraint rows, the position QP, orientation, upsampling, the Plan."""

@@ -1,0 +1,200 @@
+"""The Plan: what `fondue plan` computes and `fondue run` tracks.
+
+:func:`plan_task` takes a validated Task through the stages — constraint rows, one QP per
+arm group, orientation, exact upsampling, constraint reports — and returns a
+:class:`Plan` holding each arm's trajectory at the knots and at the control rate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fondue_cli.errors import Diagnostic, FondueError
+from fondue_cli.planning import orientation as ori
+from fondue_cli.planning.position import GroupPlan, PlanFailed, PlanInfeasible, arm_groups, plan_group
+from fondue_cli.planning.report import (
+    ItemReport,
+    approach_details,
+    evaluate_blocks,
+    item_report,
+    keep_out_details,
+)
+from fondue_cli.planning.samples import Timeline
+from fondue_cli.planning.upsample import knot_velocity, upsample
+from fondue_cli.task import model as m
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of one arm's end-effector, world frame.
+
+    t: (n,) s. position (n, 3) m. velocity (n, 3) m/s. acceleration (n, 3) m/s^2 (the
+    held control; 0 at the last sample). orientation (n, 4) [w, x, y, z].
+    angular_velocity (n, 3) rad/s, world frame.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    orientation: np.ndarray
+    angular_velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class ArmPlan:
+    """One arm's plan at the knots and at the control rate, plus the knot controls."""
+
+    name: str
+    knots: Trajectory
+    samples: Trajectory
+    controls: np.ndarray  # (K-1, 3): acceleration (double) or velocity (single) per interval
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    status: str
+    iterations: int
+    seconds: float  # QP solver time, all groups and keep-out steps
+    build_seconds: float  # constraint rows and QP matrices
+    form: str
+    solves: int
+    polished: int  # solves refined to the exact optimum of their active set
+    variables: int
+    equalities: int
+    inequalities: int
+    groups: list[list[str]]
+
+
+@dataclass(frozen=True)
+class Plan:
+    task: m.Task
+    timeline: Timeline
+    arms: dict[str, ArmPlan]
+    items: list[ItemReport]  # starts, goals, then constraints in the task's order
+    solver: SolverReport
+    cost: float  # control_weight * sum ||u_k||^2 over arms
+    seconds: float  # wall time of plan_task
+
+    @property
+    def constraints(self) -> list[ItemReport]:
+        return [r for r in self.items if r.key[0] == "constraint"]
+
+    @property
+    def satisfied(self) -> bool:
+        return all(r.satisfied for r in self.items)
+
+
+def plan_task(task: m.Task, form: str = "sparse") -> Plan:
+    """Plan every arm of ``task``; raise FondueError if it cannot be planned."""
+    t_start = time.perf_counter()
+    orientations = {name: ori.plan_orientation(task, arm) for name, arm in task.arms.items()}
+    groups: list[GroupPlan] = []
+    for arms in arm_groups(task):
+        try:
+            groups.append(plan_group(task, arms, form))
+        except PlanInfeasible as err:
+            raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
+        except PlanFailed as err:
+            raise FondueError(
+                [Diagnostic(f"the QP solver (Clarabel) stopped with status '{err.status}' for "
+                            f"arm{'s' if len(err.arms) > 1 else ''} {', '.join(err.arms)}", None,
+                            "this is a numerical failure, not an infeasibility: try a larger "
+                            "planner.knot_dt or report the task file", task.file)],
+                exit_code=3) from None
+    tl = groups[0].timeline
+    t_knots = np.arange(tl.K) * tl.knot_dt
+    t_samples = np.arange(tl.N) * tl.dt
+    arms: dict[str, ArmPlan] = {}
+    cost = 0.0
+    for g in groups:
+        for i, name in enumerate(g.arms):
+            x, u = g.x[i], g.u[i]
+            q_k, w_k = orientations[name].knots
+            q_s, w_s = orientations[name].samples(tl)
+            acc_k = np.zeros((tl.K, 3))
+            if tl.order == 2:
+                acc_k[:-1] = u
+            knots = Trajectory(t_knots, x[:, :3].copy(), knot_velocity(tl, x, u), acc_k, q_k, w_k)
+            p, v, a = upsample(tl, x, u)
+            samples = Trajectory(t_samples, p, v, a, q_s, w_s)
+            arms[name] = ArmPlan(name, knots, samples, u)
+            cost += task.control_weight * float(np.sum(u * u))
+    arms = {name: arms[name] for name in task.arms}  # the task's order
+    items = _reports(task, groups, arms)
+    stats = [g.stats for g in groups]
+    status = next((s.status for s in stats if s.status != "solved"), "solved")
+    solver = SolverReport(
+        status=status,
+        iterations=sum(s.iterations for s in stats),
+        seconds=sum(s.seconds for s in stats),
+        build_seconds=sum(s.build_seconds for s in stats),
+        form=form,
+        solves=sum(s.solves for s in stats),
+        polished=sum(s.polished for s in stats),
+        variables=sum(s.variables for s in stats),
+        equalities=sum(s.equalities for s in stats),
+        inequalities=sum(s.inequalities for s in stats),
+        groups=[g.arms for g in groups],
+    )
+    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start)
+
+
+def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan]) -> list[ItemReport]:
+    by_key: dict[tuple, ItemReport] = {}
+    for g in groups:
+        for item, e in evaluate_blocks(g.blocks, g.z).items():
+            c = item.constraint
+            extra = None
+            if isinstance(c, m.KeepOut):
+                s = arms[c.arm].samples
+                extra = keep_out_details(c, s.t, s.position, g.keep_out_steps)
+            elif isinstance(c, m.Approach):
+                s = arms[c.arm].samples
+                extra = approach_details(c, task.arms[c.arm].goal.position, s.t, s.position)
+            by_key[item.key] = item_report(item, e, task, extra)
+    order = [("start", a) for a in task.arms] + [("goal", a) for a in task.arms] + \
+        [("constraint", c.index) for c in task.constraints]
+    return [by_key[k] for k in order if k in by_key]
+
+
+def infeasible_diagnostics(task: m.Task, err: PlanInfeasible) -> list[Diagnostic]:
+    """The solver's verdict and the minimal conflicting set, each item at its YAML line."""
+    arms = ", ".join(f"'{a}'" for a in err.arms)
+    n = len(err.conflict)
+    out = [Diagnostic(
+        f"no plan of arm{'s' if len(err.arms) > 1 else ''} {arms} satisfies every constraint "
+        f"(Clarabel: {err.status}); these {n} conflict — drop or change any one of them "
+        "and the rest can be met:", None,
+        "the set is minimal: each one listed below is needed for the conflict"
+        + (f"; the closest plan misses them by {err.miss:.3g} in total (m, m/s)"
+           if np.isfinite(err.miss) else ""), task.file)]
+    for item in err.conflict:
+        out.append(Diagnostic(f"conflicts: {item.label}", item.mark, None, task.file))
+    return out
+
+
+def feasibility_diagnostics(task: m.Task) -> list[Diagnostic]:
+    """Solve the position QP of every arm group; the diagnostics of those that conflict."""
+    out: list[Diagnostic] = []
+    for arms in arm_groups(task):
+        try:
+            plan_group(task, arms)
+        except PlanInfeasible as err:
+            out += infeasible_diagnostics(task, err)
+        except PlanFailed as err:
+            out.append(Diagnostic(f"the QP solver stopped with status '{err.status}'", None, None, task.file))
+    return out
+
+
+def unsupported_notes(task: m.Task) -> list[str]:
+    """What this task asks that `fondue plan` cannot plan yet (it loads fine)."""
+    try:
+        for arm in task.arms.values():
+            ori.plan_orientation(task, arm)
+    except FondueError as err:
+        return [str(d) for d in err.diagnostics]
+    return []

@@ -1,0 +1,23 @@
+# Two arms meet at mid motion (thesis 2.2.5 fig. 2.9, 4.1.3 fig. 4.8): at 50 % the left
+# tool is exactly 10 cm to the left of the right tool, with equal velocities — a hand-over.
+# The planner chooses the meeting point; both arms are planned in one joint QP.
+fondue: 1
+name: two-arms-meet
+duration: 4.0
+planner:
+  knot_dt: 0.01
+arms:
+  left:
+    base: {position: [0.0, 0.45, 0.0]}
+    start: home
+    goal: {position: [0.45, 0.60, 0.30]}
+  right:
+    base: {position: [0.0, -0.45, 0.0]}
+    start: home
+    goal: {position: [0.45, -0.60, 0.30]}
+constraints:
+  - type: meet
+    arms: [left, right]
+    at: 0.5
+    offset: [0.0, 0.10, 0.0]   # position_left - position_right
+    velocity: match

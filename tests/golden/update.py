@@ -1,0 +1,36 @@
+"""Regenerate the golden plans: `python tests/golden/update.py` (from the repository root).
+
+Each task in tasks/ is planned and written at knot resolution, exactly as
+`fondue plan tasks/NAME.yaml --knots -o tests/golden/NAME.json` would write it. Review the
+diff before committing: a golden file changes only when the plan is meant to change.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def main() -> None:
+    sys.path.insert(0, str(ROOT))
+    from fondue_cli.errors import FondueError
+    from fondue_cli.output.planfile import write_plan
+    from fondue_cli.planning.plan import plan_task
+    from fondue_cli.task.load import load_task
+
+    for task_file in sorted((ROOT / "tasks").glob("*.yaml")):
+        task = load_task(task_file)
+        try:
+            plan = plan_task(task)
+        except FondueError as err:  # a task that cannot be planned (yet) has no golden plan
+            print(f"skip  {task_file.name}: {err}")
+            continue
+        out = ROOT / "tests" / "golden" / f"{task_file.stem}.json"
+        write_plan(plan, out, knots=True)
+        print(f"wrote {out.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()
