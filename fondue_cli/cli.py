@@ -1,0 +1,84 @@
+"""The `fondue` command line: parse options, call the stages, print, set exit codes.
+
+Commands live in the modules of their stage and are imported only when used, so that
+`fondue validate` does not pay for PyBullet or matplotlib.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+# Small numpy matrices are 8-100x slower when BLAS threads: one thread for every command.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import click  # noqa: E402
+
+from fondue_cli import __version__  # noqa: E402
+from fondue_cli.errors import FondueError  # noqa: E402
+
+# name -> ("module", "attribute", "one-line help")
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "validate": ("fondue_cli.commands.validate", "validate", "Check task files and report every mistake."),
+    "plan": ("fondue_cli.commands.plan", "plan", "Plan the optimal trajectory of a task."),
+    "sensor": ("fondue_cli.sensors.cli", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        module, attr, _ = COMMANDS[name]
+        return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="fondue")
+def cli() -> None:
+    """fondue: tell robot arms what to achieve, not how to move."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: user errors become messages and exit codes, never tracebacks."""
+    try:
+        cli.main(args=argv, prog_name="fondue", standalone_mode=False)
+    except FondueError as err:
+        for diagnostic in err.diagnostics:
+            click.echo(str(diagnostic), err=True)
+        sys.exit(err.exit_code)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except click.ClickException as err:
+        err.show()
+        sys.exit(err.exit_code)
+    except click.exceptions.Exit as err:
+        sys.exit(err.exit_code)
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(130)
+    except Exception as err:  # a bug in fondue, not in the user's input
+        if os.environ.get("FONDUE_DEBUG"):
+            raise
+        click.echo(
+            f"internal error: {type(err).__name__}: {err}\n"
+            "    this is a bug in fondue; run again with FONDUE_DEBUG=1 for the traceback "
+            "and report it",
+            err=True,
+        )
+        sys.exit(70)
+    sys.exit(0)
