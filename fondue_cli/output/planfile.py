@@ -57,6 +57,7 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
             "acceleration": tr.acceleration.tolist(),
             "orientation": tr.orientation.tolist(),
             "angular_velocity": tr.angular_velocity.tolist(),
+            "angular_acceleration": tr.angular_acceleration.tolist(),
         }
     s = plan.solver
     return {

@@ -29,12 +29,13 @@ class ArmOrientation:
     w: np.ndarray
 
     @property
-    def knots(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.q, self.w
+    def knots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q (K, 4), angular velocity (K, 3), angular acceleration (K, 3)."""
+        return self.q, self.w, np.zeros_like(self.w)
 
-    def samples(self, tl: Timeline) -> tuple[np.ndarray, np.ndarray]:
-        """At the control rate: constant orientation, zero angular velocity."""
-        return np.tile(self.q[0], (tl.N, 1)), np.zeros((tl.N, 3))
+    def samples(self, tl: Timeline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At the control rate: constant orientation, zero angular velocity and acceleration."""
+        return np.tile(self.q[0], (tl.N, 1)), np.zeros((tl.N, 3)), np.zeros((tl.N, 3))
 
 
 def plan_orientation(task: m.Task, arm: m.Arm) -> ArmOrientation:

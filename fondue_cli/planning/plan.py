@@ -33,7 +33,7 @@ class Trajectory:
 
     t: (n,) s. position (n, 3) m. velocity (n, 3) m/s. acceleration (n, 3) m/s^2 (the
     held control; 0 at the last sample). orientation (n, 4) [w, x, y, z].
-    angular_velocity (n, 3) rad/s, world frame.
+    angular_velocity (n, 3) rad/s and angular_acceleration (n, 3) rad/s^2, world frame.
     """
 
     t: np.ndarray
@@ -42,6 +42,7 @@ class Trajectory:
     acceleration: np.ndarray
     orientation: np.ndarray
     angular_velocity: np.ndarray
+    angular_acceleration: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -113,14 +114,14 @@ def plan_task(task: m.Task, form: str = "sparse") -> Plan:
     for g in groups:
         for i, name in enumerate(g.arms):
             x, u = g.x[i], g.u[i]
-            q_k, w_k = orientations[name].knots
-            q_s, w_s = orientations[name].samples(tl)
+            q_k, w_k, dw_k = orientations[name].knots
+            q_s, w_s, dw_s = orientations[name].samples(tl)
             acc_k = np.zeros((tl.K, 3))
             if tl.order == 2:
                 acc_k[:-1] = u
-            knots = Trajectory(t_knots, x[:, :3].copy(), knot_velocity(tl, x, u), acc_k, q_k, w_k)
+            knots = Trajectory(t_knots, x[:, :3].copy(), knot_velocity(tl, x, u), acc_k, q_k, w_k, dw_k)
             p, v, a = upsample(tl, x, u)
-            samples = Trajectory(t_samples, p, v, a, q_s, w_s)
+            samples = Trajectory(t_samples, p, v, a, q_s, w_s, dw_s)
             arms[name] = ArmPlan(name, knots, samples, u)
             cost += task.control_weight * float(np.sum(u * u))
     arms = {name: arms[name] for name in task.arms}  # the task's order
