@@ -17,7 +17,8 @@ arms:
       relative_to: bottle
       position: [0.0, 0.0, 0.25]
 constraints:
-  - type: via                # grab the cap
+  - type: via
+    name: grab the cap
     arm: right
     at: 0.5
     relative_to: cap

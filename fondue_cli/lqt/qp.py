@@ -64,8 +64,8 @@ class QPResult:
     y_eq: np.ndarray | None
     y_ineq: np.ndarray | None
     iterations: int
-    seconds: float  # solver time, as Clarabel measures it
-    setup_seconds: float  # building Clarabel's KKT structures
+    seconds: float  # wall time of Clarabel's solve
+    setup_seconds: float  # wall time of building the solver (matrices, KKT structures)
     polished: bool = False
     polish_seconds: float = 0.0
 
@@ -117,6 +117,7 @@ def solve(qp: QP, tolerance: float = 1e-10, polish: bool = True, defaults: bool 
     solver = clarabel.DefaultSolver(P, np.asarray(qp.q, float), A, b, cones, settings(tolerance, defaults=defaults))
     t1 = time.perf_counter()
     sol = solver.solve()
+    t2 = time.perf_counter()
     status = _STATUS.get(str(sol.status).split(".")[-1], str(sol.status))
     ok = status in ("solved", "almost_solved")
     y = np.asarray(sol.z) if ok else None
@@ -126,7 +127,7 @@ def solve(qp: QP, tolerance: float = 1e-10, polish: bool = True, defaults: bool 
         y_eq=y[:m_eq] if y is not None else None,
         y_ineq=y[m_eq:] if y is not None else None,
         iterations=int(sol.iterations),
-        seconds=float(sol.solve_time),
+        seconds=t2 - t1,
         setup_seconds=t1 - t0,
     )
     return polish_solution(qp, res) if (ok and polish) else res

@@ -16,7 +16,7 @@ def _time(r: ItemReport) -> str:
 
 
 def _detail(r: ItemReport) -> str:
-    parts = []
+    parts = [f"'{r.details['name']}'"] if "name" in r.details else []
     if r.window is not None and r.t is not None:
         parts.append(f"worst at {r.t:.3f} s")
     if r.margin is not None:

@@ -85,6 +85,8 @@ def item_report(item: Item, e: dict, task: m.Task, extra: dict | None = None) ->
             t = max(term.t for term in c.terms)
     residual = float(e["residual"])
     details = dict(extra or {})
+    if c is not None and c.name:
+        details = {"name": c.name, **details}
     if "residual" in details:
         residual = float(details.pop("residual"))
     margin = details.pop("margin", e.get("margin"))

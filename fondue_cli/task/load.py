@@ -505,7 +505,8 @@ class _TaskBuilder:
         if ctype not in TWO_ARM_TYPES + MULTI_ARM_TYPES and "arms" in cm:
             pass  # reported as unknown key by mapping(); keep going
         arm = self._arm_name(cm.get("arm"), f"{what}.arm", arms) if "arm" in arm_keys else None
-        base = dict(index=index, mark=cm.mark)
+        label = r.string(cm.get("name"), f"{what}.name") if "name" in cm else None
+        base = dict(index=index, mark=cm.mark, name=label)
         build = getattr(self, f"_c_{ctype}")
         return build(cm, what, arm, base, arms, system)
 

@@ -73,6 +73,7 @@ class Constraint:
 
     index: int
     mark: Mark | None
+    name: str | None = None  # the user's label, for reports
 
     type = "constraint"
 
@@ -90,7 +91,8 @@ class Constraint:
         elif t is not None:
             when = f" at {t:.3f} s"
         line = f", line {self.mark.line}" if self.mark else ""
-        return f"constraints[{self.index}] ({self.type}{when}{line})"
+        label = f" '{self.name}'" if self.name else ""
+        return f"constraints[{self.index}]{label} ({self.type}{when}{line})"
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """Regenerate the golden plans: `python tests/golden/update.py` (from the repository root).
 
-Each task in tasks/ is planned and written at knot resolution, exactly as
-`fondue plan tasks/NAME.yaml --knots -o tests/golden/NAME.json` would write it. Review the
-diff before committing: a golden file changes only when the plan is meant to change.
+Each task in tasks/ is planned and written at knot resolution as
+`fondue plan tasks/NAME.yaml --knots -o tests/golden/NAME.json` would write it, with the
+solver's timings set to 0 so that a golden file changes only when the plan changes, and
+indented so that its diffs can be read. Review the diff before committing.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def main() -> None:
     sys.path.insert(0, str(ROOT))
+    import json
+
     from fondue_cli.errors import FondueError
-    from fondue_cli.output.planfile import write_plan
+    from fondue_cli.output.planfile import plan_dict
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
 
@@ -28,7 +31,10 @@ def main() -> None:
             print(f"skip  {task_file.name}: {err}")
             continue
         out = ROOT / "tests" / "golden" / f"{task_file.stem}.json"
-        write_plan(plan, out, knots=True)
+        data = plan_dict(plan, knots=True)
+        for key in ("seconds", "build_seconds"):
+            data["solver"][key] = 0.0
+        out.write_text(json.dumps(data, indent=1) + "\n")
         print(f"wrote {out.relative_to(ROOT)}")
 
 

@@ -1,0 +1,106 @@
+"""Planning speed: the sparse QP against the thesis's condensed QP, and `fondue plan` end to end.
+
+    python benchmarks/plan.py            # about a minute on 2 cores (the condensed form is slow)
+    python benchmarks/plan.py --quick    # skips the condensed form at 10 ms
+
+One run prints one table. The task is benchmarks/bimanual.yaml: two arms, 5 s, a meet, a
+halfspace (at every 1 ms sample) and a via, planned at knot_dt = 50, 20, 10 ms in both QP
+forms, and in the sparse form at full resolution (knot_dt = dt = 1 ms, K = 5001). Build =
+constraint rows and QP matrices; solve = Clarabel plus the polish. Then `fondue plan` of
+every example task, process start to exit (median of 3).
+
+Targets (issue 2): sparse >= 50x faster than condensed at 10 ms; the full-resolution
+bimanual plan < 1 s; `fondue plan` of any example < 2 s. The thesis (3.1): a QP with more
+than a thousand time steps "could literally take an eternity".
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fondue_cli.planning.plan import plan_task  # noqa: E402
+from fondue_cli.task.load import load_task_text  # noqa: E402
+
+
+def plan_once(knot_dt: float, form: str) -> dict:
+    text = (ROOT / "benchmarks" / "bimanual.yaml").read_text().replace("knot_dt: 0.01", f"knot_dt: {knot_dt}")
+    task = load_task_text(text, f"bimanual@{knot_dt * 1e3:g}ms.yaml")
+    t0 = time.perf_counter()
+    plan = plan_task(task, form=form)
+    wall = time.perf_counter() - t0
+    s = plan.solver
+    assert plan.satisfied, f"{form} at {knot_dt}: constraints missed"
+    return {"K": task.K, "build": s.build_seconds, "solve": s.seconds, "wall": wall,
+            "status": s.status, "polished": s.polished, "solves": s.solves, "vars": s.variables,
+            "rows": s.equalities + s.inequalities, "plan": plan}
+
+
+def cli_seconds(task: Path, repeat: int = 3) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "fondue_cli", "plan", str(task)], check=True,
+                       stdout=subprocess.DEVNULL, cwd=ROOT)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    print("fondue plan benchmark — two arms, 5 s, meet + halfspace + via (benchmarks/bimanual.yaml)")
+    print(f"{'knot_dt':>8} {'K':>5} {'form':>10} {'vars':>7} {'rows':>7} {'build s':>9} "
+          f"{'solve s':>9} {'total s':>9}  {'status':<8} {'sparse speed-up (total / solve)':>32}")
+    results = {}
+    for knot_dt in (0.05, 0.02, 0.01):
+        sp_ = plan_once(knot_dt, "sparse")
+        de = None if (quick and knot_dt == 0.01) else plan_once(knot_dt, "condensed")
+        results[knot_dt] = (sp_, de)
+        for name, r in (("sparse", sp_), ("condensed", de)):
+            if r is None:
+                continue
+            ratio = ""
+            if name == "condensed":
+                ratio = f"{(r['build'] + r['solve']) / (sp_['build'] + sp_['solve']):.0f}x / {r['solve'] / sp_['solve']:.0f}x"
+            print(f"{knot_dt * 1e3:>6g}ms {r['K']:>5} {name:>10} {r['vars']:>7} {r['rows']:>7} "
+                  f"{r['build']:>9.4f} {r['solve']:>9.4f} {r['build'] + r['solve']:>9.4f}  "
+                  f"{r['status']:<8} {ratio:>32}")
+        if de is not None:
+            d = max(abs(de["plan"].arms[a].knots.position - sp_["plan"].arms[a].knots.position).max()
+                    for a in sp_["plan"].arms)
+            print(f"{'':>8} {'':>5} {'':>10} the two forms' plans differ by at most {d:.1e} m")
+    full = plan_once(0.001, "sparse")
+    print(f"{1:>6g}ms {full['K']:>5} {'sparse':>10} {full['vars']:>7} {full['rows']:>7} "
+          f"{full['build']:>9.4f} {full['solve']:>9.4f} {full['build'] + full['solve']:>9.4f}  "
+          f"{full['status']:<8} {'(full resolution, ' + format(full['wall'], '.3f') + ' s plan_task)':>32}")
+
+    print()
+    print(f"{'claim':<60} {'target':>8} {'measured':>10}")
+    sp10, de10 = results[0.01]
+    if de10 is not None:
+        ratio = (de10["build"] + de10["solve"]) / (sp10["build"] + sp10["solve"])
+        print(f"{'sparse vs condensed at knot_dt = 10 ms (total)':<60} {'>= 50x':>8} {ratio:>9.0f}x")
+    print(f"{'full-resolution bimanual plan (plan_task)':<60} {'< 1 s':>8} {full['wall']:>9.3f}s")
+    worst = 0.0
+    for task in sorted((ROOT / "tasks").glob("*.yaml")):
+        try:
+            s = cli_seconds(task)
+        except subprocess.CalledProcessError:
+            continue  # a task this version cannot plan
+        worst = max(worst, s)
+        print(f"{'fondue plan ' + task.name + ' (process start to exit)':<60} {'< 2 s':>8} {s:>9.3f}s")
+    print(f"{'fondue plan, slowest example':<60} {'< 2 s':>8} {worst:>9.3f}s")
+
+
+if __name__ == "__main__":
+    main()
