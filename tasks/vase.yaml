@@ -6,16 +6,16 @@ name: vase
 duration: 4.0
 planner:
   knot_dt: 0.02
-objects:
+objects:                    # position = the centre of the shape
   vase:   {position: [0.55, 0.00, 0.15], shape: {cylinder: {radius: 0.05, height: 0.30}}}
   cap:    {position: [0.45, 0.25, 0.05]}
-  bottle: {position: [0.45, -0.25, 0.00], shape: {cylinder: {radius: 0.04, height: 0.20}}}
+  bottle: {position: [0.45, -0.25, 0.10], shape: {cylinder: {radius: 0.04, height: 0.20}}}
 arms:
   right:
     start: home
     goal:
       relative_to: bottle
-      position: [0.0, 0.0, 0.25]
+      position: [0.0, 0.0, 0.15]   # 5 cm above the bottle's top
 constraints:
   - type: via
     name: grab the cap

@@ -25,7 +25,7 @@ def plot_plan(plan: Plan, path: str) -> None:
 
     task = plan.task
     fig = plt.figure(figsize=(15, 8.5), dpi=110)
-    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1.0), hspace=0.32, wspace=0.12)
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1.0), hspace=0.32, wspace=0.18)
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     axp = fig.add_subplot(gs[0, 1])
     axv = fig.add_subplot(gs[1, 1], sharex=axp)
@@ -50,6 +50,8 @@ def plot_plan(plan: Plan, path: str) -> None:
         axv.plot(s.t, np.linalg.norm(s.velocity, axis=1), ls, color="k", lw=1.6,
                  label=f"{name} speed")
 
+    for obj in task.objects.values():
+        _object_3d(ax3, obj)
     for c in task.constraints:
         _constraint_3d(ax3, plan, c)
         t = getattr(c, "t", None)
@@ -65,7 +67,8 @@ def plot_plan(plan: Plan, path: str) -> None:
 
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")
-    ax3.set_zlabel("z [m]")
+    ax3.set_zlabel("z [m]", labelpad=2)
+    ax3.set_box_aspect((1, 1, 1))
     _equal_3d(ax3, np.vstack([ap.samples.position for ap in plan.arms.values()]))
     ax3.legend(loc="upper left", fontsize=8)
     ax3.set_title("path (o start, * goal)")
@@ -136,6 +139,32 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
         hi = np.where(np.isnan(_arr(c.position_max)), pts.max(axis=0), _arr(c.position_max))
         for e in _box_edges(lo, hi):
             ax.plot(*e.T, color="tab:gray", lw=0.8)
+
+
+def _object_3d(ax, obj: m.SceneObject) -> None:
+    """A scene object's shape as a grey wireframe, and its name."""
+    from fondue_cli.geometry import quaternion as quat
+
+    shape = obj.shape or {}
+    R = quat.to_matrix(obj.orientation)
+    kind = shape.get("type")
+    if kind == "cylinder":
+        a, z = np.meshgrid(np.linspace(0, 2 * np.pi, 20), np.linspace(-0.5, 0.5, 2) * shape["height"])
+        pts = np.stack([shape["radius"] * np.cos(a), shape["radius"] * np.sin(a), z], axis=-1)
+    elif kind == "sphere":
+        u, v = np.mgrid[0 : 2 * np.pi : 16j, 0 : np.pi : 8j]
+        r = shape["radius"]
+        pts = np.stack([r * np.cos(u) * np.sin(v), r * np.sin(u) * np.sin(v), r * np.cos(v)], axis=-1)
+    elif kind == "box":
+        for e in _box_edges(-shape["size"] / 2, shape["size"] / 2):
+            ax.plot(*(obj.position + e @ R.T).T, color="0.4", lw=0.8)
+        pts = None
+    else:
+        pts = None
+    if pts is not None:
+        w = obj.position + pts @ R.T
+        ax.plot_wireframe(w[..., 0], w[..., 1], w[..., 2], color="0.4", lw=0.5, alpha=0.7)
+    ax.text(*obj.position, f" {obj.name}", fontsize=8, color="0.3")
 
 
 def _arr(v: np.ndarray | None) -> np.ndarray:
