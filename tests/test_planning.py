@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fondue_cli.errors import FondueError
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.task import model as m
 from fondue_cli.task.load import load_task, load_task_text
@@ -239,7 +238,7 @@ constraints:
     assert any(ln.startswith(f"{task}:6:") and "constraints[0] (box" in ln for ln in conflicts)
 
 
-def test_orientation_that_differs_is_not_supported_yet(run_cli, tmp_path):
+def test_a_goal_orientation_that_differs_is_planned(run_cli, tmp_path):
     task = tmp_path / "turn.yaml"
     task.write_text("""fondue: 1
 duration: 2.0
@@ -248,12 +247,10 @@ arms:
     start: home
     goal: {position: [0.5, 0.0, 0.3], orientation: {rpy_deg: [90, 0, 0]}}
 """)
-    res = run_cli("validate", str(task))
-    assert res.code == 0 and "not supported yet" in res.out  # loads fine, with a note
     res = run_cli("plan", str(task))
-    assert res.code == 2
-    assert f"{task}:6:52: error: arm 'right' must turn by 90.0 degrees" in res.err
-    assert "not supported yet" in res.err
+    assert res.code == 0, res.err
+    assert "rotation 90.0 deg" in res.out
+    assert "goal orientation error 0.0e+00 rad" in res.out or "e-1" in res.out
 
 
 def test_goal_orientation_equal_to_home_is_planned(tmp_path):
@@ -269,14 +266,14 @@ arms:
     np.testing.assert_allclose(np.abs(q[:, 1]), 1.0, atol=1e-12)  # Rx(180 deg): [0, 1, 0, 0]
 
 
-def test_orientation_via_is_not_silently_ignored(tmp_path):
+def test_orientation_via_is_planned_and_reported():
     text = """fondue: 1
 duration: 2.0
 arms:
   right: {start: home, goal: {position: [0.5, 0.0, 0.3]}}
 constraints:
-  - {type: orientation_via, arm: right, at: 0.5, orientation: {rpy_deg: [180, 0, 0]}}
+  - {type: orientation_via, arm: right, at: 0.5, orientation: {rpy_deg: [150, 0, 0]}}
 """
-    task = load_task_text(text, "ov.yaml")
-    with pytest.raises(FondueError, match="orientation_via is not supported yet"):
-        plan_task(task)
+    plan = plan_task(load_task_text(text, "ov.yaml"))
+    (r,) = plan.constraints
+    assert r.type == "orientation_via" and r.t == 1.0 and r.satisfied and r.residual < 1e-9

@@ -15,14 +15,18 @@ from fondue_cli.errors import Diagnostic, FondueError
 @click.option("--qp-form", type=click.Choice(["sparse", "condensed"]), default="sparse",
               show_default=True, help="QP formulation: sparse (states and controls) or the "
               "thesis's condensed form (controls only, dense; slow, for reference).")
-def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None, qp_form: str) -> None:
+@click.option("--orientation", "orientation_method", type=click.Choice(["sqp", "mpc"]), default="sqp",
+              show_default=True, help="Orientation planner: sqp (whole motion, optimal) or the "
+              "thesis's LQT/MPC in the tangent space of each knot (for reference).")
+def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None, qp_form: str,
+         orientation_method: str) -> None:
     """Plan the optimal trajectory of TASK and print what it achieves."""
     from fondue_cli.output.summary import plan_summary
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
 
     task = load_task(task_file)
-    result = plan_task(task, form=qp_form)
+    result = plan_task(task, form=qp_form, orientation=orientation_method)
     click.echo(plan_summary(result))
     if output:
         from fondue_cli.output.planfile import write_plan

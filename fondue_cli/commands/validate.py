@@ -12,7 +12,7 @@ from fondue_cli.errors import Diagnostic, FondueError
 @click.option("--no-plan", is_flag=True, help="Skip the feasibility check (solving the position QP).")
 def validate(tasks: tuple[str, ...], no_plan: bool) -> None:
     """Check task files: format, times, reach, and that the constraints can all be met."""
-    from fondue_cli.planning.plan import feasibility_diagnostics, unsupported_notes
+    from fondue_cli.planning.plan import feasibility_diagnostics
     from fondue_cli.task.load import load_task
 
     bad: list[Diagnostic] = []
@@ -31,7 +31,5 @@ def validate(tasks: tuple[str, ...], no_plan: bool) -> None:
         n_c = len(task.constraints)
         click.echo(f"ok   {path}: {len(task.arms)} arm{'s' if len(task.arms) != 1 else ''}, "
                    f"{n_c} constraint{'s' if n_c != 1 else ''}, {task.K} knots")
-        for note in unsupported_notes(task):
-            click.echo(f"     note: {note}")
     if bad:
         raise FondueError(bad, exit_code=2)

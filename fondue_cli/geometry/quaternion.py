@@ -549,3 +549,42 @@ def make_continuous(qs: ArrayLike, reference: ArrayLike | None = None) -> np.nda
     step = np.where(np.sum(qs[1:] * qs[:-1], axis=-1) < 0.0, -1.0, 1.0)
     c = c0 * np.concatenate([[1.0], np.cumprod(step)])
     return qs * c[:, None]
+
+
+# --------------------------------------------------------------------------- rotation vectors
+
+
+def from_rotvec(v: ArrayLike) -> np.ndarray:
+    r"""q = Exp(v): the rotation by angle ||v|| about v/||v||, broadcast over (..., 3).
+
+    On S^3 this is the exponential map at the identity of the tangent vector [0, v/2]:
+    from_rotvec(v) (x) q = sphere.exp(q, 1/2 [0, v] (x) q), a geodesic of length ||v||/2
+    (thesis 2.3.2). Series for small angles: no 0/0 at v = 0.
+    """
+    v = _array(v, 3, "rotation vector")
+    th = np.linalg.norm(v, axis=-1, keepdims=True)
+    h = 0.5 * th
+    small = th < 1e-6
+    # sin(h)/th = 1/2 - th^2/48 + ... near 0
+    s = np.where(small, 0.5 - th * th / 48.0, np.sin(h) / np.where(small, 1.0, th))
+    return np.concatenate([np.cos(h), s * v], axis=-1)
+
+
+def to_rotvec(q: ArrayLike) -> np.ndarray:
+    r"""v = Log(q): the rotation vector of q with angle ||v|| in [0, pi], broadcast.
+
+    q and -q give the same v (the hemisphere w >= 0 is used), so this is the Log of the
+    *orientation*, the shortest rotation; at exactly pi the axis sign is that of q's
+    vector part with w = +0.
+    """
+    q = _array(q, 4, "quaternion")
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    w = np.clip(q[..., :1], -1.0, 1.0)
+    vec = q[..., 1:]
+    sn = np.linalg.norm(vec, axis=-1, keepdims=True)
+    ang = 2.0 * np.arctan2(sn, w)
+    small = sn < 1e-9
+    # angle/sin(angle/2) -> 2 (1 + sn^2/6 ...) near 0
+    f = np.where(small, 2.0 / np.where(w > 0, w, 1.0) * (1.0 + sn * sn / 6.0),
+                 ang / np.where(small, 1.0, sn))
+    return f * vec

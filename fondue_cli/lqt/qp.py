@@ -163,7 +163,7 @@ def polish_solution(qp: QP, res: QPResult, tol: float = 1e-9, rounds: int = 12) 
     working = set(np.flatnonzero(res.y_ineq > h - G @ res.z).tolist()) if G.shape[0] else set()
     for _ in range(rounds):
         W = np.array(sorted(working), dtype=int)
-        solved = _kkt_solve(P, np.asarray(qp.q, float), sp.vstack([A_eq, G[W]], format="csc"),
+        solved = kkt_solve(P, np.asarray(qp.q, float), sp.vstack([A_eq, G[W]], format="csc"),
                             np.concatenate([b_eq, h[W]]))
         if solved is None:
             return res
@@ -191,7 +191,7 @@ def polish_solution(qp: QP, res: QPResult, tol: float = 1e-9, rounds: int = 12) 
     return res
 
 
-def _kkt_solve(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, b: np.ndarray
+def kkt_solve(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, b: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray] | None:
     """z, y of [P A'; A 0][z; y] = [-q; b], or None if it cannot be solved accurately.
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning.plan import Plan
 from fondue_cli.task import model as m
 
@@ -24,12 +25,13 @@ def plot_plan(plan: Plan, path: str) -> None:
     import matplotlib.pyplot as plt
 
     task = plan.task
-    fig = plt.figure(figsize=(15, 8.5), dpi=110)
-    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1.0), hspace=0.32, wspace=0.18)
+    fig = plt.figure(figsize=(15, 10), dpi=110)
+    gs = fig.add_gridspec(4, 2, width_ratios=(1.25, 1.0), hspace=0.38, wspace=0.18)
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     axp = fig.add_subplot(gs[0, 1])
     axv = fig.add_subplot(gs[1, 1], sharex=axp)
     axa = fig.add_subplot(gs[2, 1], sharex=axp)
+    axo = fig.add_subplot(gs[3, 1], sharex=axp)
 
     styles = ("-", "--", ":", "-.")
     for i, (name, ap) in enumerate(plan.arms.items()):
@@ -49,6 +51,10 @@ def plot_plan(plan: Plan, path: str) -> None:
                      drawstyle="steps-post")
         axv.plot(s.t, np.linalg.norm(s.velocity, axis=1), ls, color="k", lw=1.6,
                  label=f"{name} speed")
+        angle = quat.angle_between(np.broadcast_to(s.orientation[0], s.orientation.shape), s.orientation)
+        axo.plot(s.t, np.degrees(angle), ls, color=color, lw=1.6, label=f"{name} angle from start")
+        axo.plot(s.t, np.degrees(np.linalg.norm(s.angular_velocity, axis=1)), ls, color="0.4", lw=1.0,
+                 label=f"{name} angular speed [deg/s]")
 
     for obj in task.objects.values():
         _object_3d(ax3, obj)
@@ -56,13 +62,13 @@ def plot_plan(plan: Plan, path: str) -> None:
         _constraint_3d(ax3, plan, c)
         t = getattr(c, "t", None)
         if t is not None:
-            for ax in (axp, axv, axa):
+            for ax in (axp, axv, axa, axo):
                 ax.axvline(t, color="0.5", lw=0.8, ls=":")
             axp.annotate(f"{c.index}:{c.type}", (t, axp.get_ylim()[1]), fontsize=7,
                          rotation=90, va="top", ha="right", color="0.3")
         w = getattr(c, "window", None)
         if w is not None and (w.t0 > 0 or w.t1 < task.duration):
-            for ax in (axp, axv, axa):
+            for ax in (axp, axv, axa, axo):
                 ax.axvspan(w.t0, w.t1, color="0.85", alpha=0.4, lw=0)
 
     ax3.set_xlabel("x [m]")
@@ -71,14 +77,16 @@ def plot_plan(plan: Plan, path: str) -> None:
     ax3.set_box_aspect((1, 1, 1))
     _equal_3d(ax3, np.vstack([ap.samples.position for ap in plan.arms.values()]))
     ax3.legend(loc="upper left", fontsize=8)
-    ax3.set_title("path (o start, * goal)")
+    ax3.set_title("path (o start, * goal; gripper axes x y z in red green blue)")
     axp.set_ylabel("position [m]")
     axv.set_ylabel("velocity [m/s]")
     axa.set_ylabel("accel. [m/s²]" if task.order == 2 else "(single integrator)")
-    axa.set_xlabel("time [s]")
+    axo.set_ylabel("rotation [deg]")
+    axo.set_xlabel("time [s]")
+    axo.legend(fontsize=7, loc="best")
     axp.legend(fontsize=7, ncol=3, loc="best")
     axv.legend(fontsize=7, loc="best")
-    for ax in (axp, axv, axa):
+    for ax in (axp, axv, axa, axo):
         ax.grid(alpha=0.3)
     sv = plan.solver
     ok = "all constraints met" if plan.satisfied else "SOME CONSTRAINTS MISSED"
@@ -89,10 +97,8 @@ def plot_plan(plan: Plan, path: str) -> None:
     plt.close(fig)
 
 
-def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 6, length: float = 0.04) -> None:
-    """The tool's x, y, z axes at a few samples along the path."""
-    from fondue_cli.geometry import quaternion as quat
-
+def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 8, length: float = 0.05) -> None:
+    """The tool's x, y, z axes (red, green, blue) at a few samples along the path."""
     for i in np.linspace(0, len(p) - 1, n).astype(int):
         R = quat.to_matrix(q[i])
         for c in range(3):

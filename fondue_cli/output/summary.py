@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fondue_cli.geometry import quaternion as quat
+
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 
@@ -45,6 +47,14 @@ def plan_summary(plan: Plan) -> str:
         lines.append(
             f"  arm {name:<8} path {path:.3f} m, peak speed {speed:.3f} m/s, "
             f"peak acceleration {acc:.3f} m/s^2, goal error {goal.residual:.1e}"
+        )
+        turned = float(np.sum(quat.angle_between(s.orientation[:-1], s.orientation[1:])))
+        wpeak = float(np.max(np.linalg.norm(s.angular_velocity, axis=1)))
+        o = plan.orientation[name] if plan.orientation else None
+        how = f", {plan.orientation_method} in {o.steps} step{'s' if o.steps != 1 else ''}" if o else ""
+        lines.append(
+            f"               rotation {np.degrees(turned):.1f} deg, peak angular speed {wpeak:.3f} rad/s, "
+            f"goal orientation error {goal.details.get('orientation_error_rad', 0.0):.1e} rad{how}"
         )
     if plan.constraints:
         lines.append("  constraints:")

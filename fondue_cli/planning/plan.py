@@ -79,6 +79,9 @@ class Plan:
     solver: SolverReport
     cost: float  # control_weight * sum ||u_k||^2 over arms
     seconds: float  # wall time of plan_task
+    orientation: dict[str, "ori.ArmOrientation"] = None  # per arm, with steps and seconds
+    orientation_method: str = "sqp"
+    orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
 
     @property
     def constraints(self) -> list[ItemReport]:
@@ -89,10 +92,14 @@ class Plan:
         return all(r.satisfied for r in self.items)
 
 
-def plan_task(task: m.Task, form: str = "sparse") -> Plan:
-    """Plan every arm of ``task``; raise FondueError if it cannot be planned."""
+def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> Plan:
+    """Plan every arm of ``task``; raise FondueError if it cannot be planned.
+
+    ``form``: the position QP's form (sparse, or the thesis's condensed one);
+    ``orientation``: ``sqp`` (whole-horizon, the default) or the thesis's ``mpc``.
+    """
     t_start = time.perf_counter()
-    orientations = {name: ori.plan_orientation(task, arm) for name, arm in task.arms.items()}
+    orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
     groups: list[GroupPlan] = []
     for arms in arm_groups(task):
         try:
@@ -125,7 +132,7 @@ def plan_task(task: m.Task, form: str = "sparse") -> Plan:
             arms[name] = ArmPlan(name, knots, samples, u)
             cost += task.control_weight * float(np.sum(u * u))
     arms = {name: arms[name] for name in task.arms}  # the task's order
-    items = _reports(task, groups, arms)
+    items = _reports(task, groups, arms, orientations)
     stats = [g.stats for g in groups]
     status = next((s.status for s in stats if s.status != "solved"), "solved")
     solver = SolverReport(
@@ -141,10 +148,16 @@ def plan_task(task: m.Task, form: str = "sparse") -> Plan:
         inequalities=sum(s.inequalities for s in stats),
         groups=[g.arms for g in groups],
     )
-    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start)
+    o_cost = 0.0
+    for o in orientations.values():
+        ctrl = o.a if o.order == 2 else o.w
+        o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
+    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
+                orientations, orientation, o_cost)
 
 
-def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan]) -> list[ItemReport]:
+def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
+             orientations: dict[str, "ori.ArmOrientation"]) -> list[ItemReport]:
     by_key: dict[tuple, ItemReport] = {}
     for g in groups:
         for item, e in evaluate_blocks(g.blocks, g.z).items():
@@ -156,10 +169,35 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan]) ->
             elif isinstance(c, m.Approach):
                 s = arms[c.arm].samples
                 extra = approach_details(c, task.arms[c.arm].goal.position, s.t, s.position)
+            if item.key[0] in ("start", "goal"):
+                extra = _boundary_orientation(task, item.key, orientations[item.key[1]])
             by_key[item.key] = item_report(item, e, task, extra)
+    for c in task.constraints:
+        if isinstance(c, m.OrientationVia):
+            err = ori.via_error(orientations[c.arm].q, c.k, c.orientation)
+            by_key[("constraint", c.index)] = ItemReport(
+                key=("constraint", c.index), label=c.describe(), type=c.type, arms=(c.arm,), t=c.t,
+                window=None, residual=err, satisfied=err <= ORIENTATION_TOLERANCE,
+                line=c.mark.line if c.mark else None,
+                details={"name": c.name} if c.name else {})
     order = [("start", a) for a in task.arms] + [("goal", a) for a in task.arms] + \
         [("constraint", c.index) for c in task.constraints]
     return [by_key[k] for k in order if k in by_key]
+
+
+ORIENTATION_TOLERANCE = 1e-6  # rad: an orientation target holds within this
+
+
+def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> dict:
+    """Orientation errors (rad) of a start or goal, folded into its residual."""
+    kind, name = key
+    arm = task.arms[name]
+    if kind == "start":
+        q_target, k = arm.planned_start.orientation, 0
+    else:
+        q_target = arm.goal.orientation if arm.goal.orientation is not None else arm.planned_start.orientation
+        k = task.K - 1
+    return {"orientation_error_rad": ori.via_error(o.q, k, q_target)}
 
 
 def infeasible_diagnostics(task: m.Task, err: PlanInfeasible) -> list[Diagnostic]:
@@ -189,13 +227,3 @@ def feasibility_diagnostics(task: m.Task) -> list[Diagnostic]:
         except PlanFailed as err:
             out.append(Diagnostic(f"the QP solver stopped with status '{err.status}'", None, None, task.file))
     return out
-
-
-def unsupported_notes(task: m.Task) -> list[str]:
-    """What this task asks that `fondue plan` cannot plan yet (it loads fine)."""
-    try:
-        for arm in task.arms.values():
-            ori.plan_orientation(task, arm)
-    except FondueError as err:
-        return [str(d) for d in err.diagnostics]
-    return []

@@ -85,6 +85,8 @@ def item_report(item: Item, e: dict, task: m.Task, extra: dict | None = None) ->
             t = max(term.t for term in c.terms)
     residual = float(e["residual"])
     details = dict(extra or {})
+    if "orientation_error_rad" in details:  # a start or goal: position and orientation both hold
+        residual = max(residual, details["orientation_error_rad"])
     if c is not None and c.name:
         details = {"name": c.name, **details}
     if "residual" in details:

@@ -1,0 +1,18 @@
+# The thesis's orientation experiment (4.1.3, fig. 4.4): 100 steps from a gripper pointing
+# forward to one pointing straight down at the table. (fondue's home already points down,
+# so the start here is the same place with the gripper turned to point along +x.)
+# Unconstrained and at rest at both ends, the plan is the geodesic — a slerp — with the
+# timing of a one-dimensional minimum-effort motion.
+fondue: 1
+name: orientation-point-down
+duration: 1.0
+planner:
+  knot_dt: 0.01            # 100 steps
+arms:
+  right:
+    start:
+      position: [0.45, 0.0, 0.40]
+      orientation: {rpy_deg: [0, 90, 0]}     # tool z axis along +x: pointing forward
+    goal:
+      position: [0.45, 0.0, 0.40]
+      orientation: {rpy_deg: [180, 0, 0]}    # tool z axis along -z: pointing down
