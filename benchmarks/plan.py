@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from fondue_cli.planning.plan import plan_task  # noqa: E402
 from fondue_cli.task.load import load_task_text  # noqa: E402
+from fondue_cli.task.recipe import is_recipe  # noqa: E402
 
 
 def plan_once(knot_dt: float, form: str) -> dict:
@@ -92,7 +93,7 @@ def main() -> None:
         print(f"{'sparse vs condensed at knot_dt = 10 ms (total)':<60} {'>= 50x':>8} {ratio:>9.0f}x")
     print(f"{'full-resolution bimanual plan (plan_task)':<60} {'< 1 s':>8} {full['wall']:>9.3f}s")
     worst = 0.0
-    for task in sorted((ROOT / "tasks").glob("*.yaml")):
+    for task in sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p)):
         try:
             s = cli_seconds(task)
         except subprocess.CalledProcessError:

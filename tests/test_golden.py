@@ -15,10 +15,11 @@ import pytest
 
 from fondue_cli.output.planfile import plan_dict
 from fondue_cli.planning.plan import plan_task
+from fondue_cli.task.recipe import is_recipe
 from fondue_cli.task.load import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
-TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
+TASKS = sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p))
 TOLERANCE = 1e-8
 QUANTITIES = ("t", "position", "velocity", "acceleration", "orientation", "angular_velocity")
 

@@ -9,10 +9,11 @@ import pytest
 
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.task import model as m
+from fondue_cli.task.recipe import is_recipe
 from fondue_cli.task.load import load_task, load_task_text
 
 ROOT = Path(__file__).resolve().parents[1]
-TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
+TASKS = sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p))
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""`fondue validate TASK...`: report every mistake of every file, with file:line:column."""
+"""`fondue validate FILE...`: report every mistake of every task or recipe, with file:line:column."""
 
 from __future__ import annotations
 
@@ -8,28 +8,62 @@ from fondue_cli.errors import Diagnostic, FondueError
 
 
 @click.command("validate")
-@click.argument("tasks", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--no-plan", is_flag=True, help="Skip the feasibility check (solving the position QP).")
-def validate(tasks: tuple[str, ...], no_plan: bool) -> None:
-    """Check task files: format, times, reach, and that the constraints can all be met."""
-    from fondue_cli.planning.plan import feasibility_diagnostics
-    from fondue_cli.task.load import load_task
+@click.argument("files", metavar="FILE...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--no-plan", is_flag=True, help="Skip the feasibility check (solving every motion's QP).")
+def validate(files: tuple[str, ...], no_plan: bool) -> None:
+    """Check task files and recipes: format, times, reach, and that constraints can all be met.
+
+    A recipe's motions are checked where the arms will be after the steps before them.
+    """
+    from fondue_cli.task.recipe import is_recipe
 
     bad: list[Diagnostic] = []
-    for path in tasks:
+    for path in files:
         try:
-            task = load_task(path)
-            if not no_plan:
-                problems = feasibility_diagnostics(task)
-                if problems:
-                    raise FondueError(problems, exit_code=3)
+            summary = _recipe(path, no_plan) if is_recipe(path) else _task(path, no_plan)
         except FondueError as err:
             bad.extend(err.diagnostics)
             n = len(err.diagnostics)
             click.echo(f"FAIL {path}: {n} problem{'s' if n != 1 else ''}", err=True)
             continue
-        n_c = len(task.constraints)
-        click.echo(f"ok   {path}: {len(task.arms)} arm{'s' if len(task.arms) != 1 else ''}, "
-                   f"{n_c} constraint{'s' if n_c != 1 else ''}, {task.K} knots")
+        click.echo(f"ok   {path}: {summary}")
     if bad:
         raise FondueError(bad, exit_code=2)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'s' if n != 1 else ''}"
+
+
+def _task(path: str, no_plan: bool) -> str:
+    from fondue_cli.planning.plan import plan_task
+    from fondue_cli.task.load import load_task
+
+    task = load_task(path)
+    if not no_plan:
+        plan_task(task)  # raises with the conflicting constraints if infeasible
+    return f"{_plural(len(task.arms), 'arm')}, {_plural(len(task.constraints), 'constraint')}, {task.K} knots"
+
+
+def _recipe(path: str, no_plan: bool) -> str:
+    from fondue_cli.planning.plan import plan_task
+    from fondue_cli.task.recipe import load_recipe
+
+    recipe = load_recipe(path)
+    problems: list[Diagnostic] = []
+    if not no_plan:
+        for step_path, task in recipe.previews:
+            try:
+                plan_task(task)
+            except FondueError as err:
+                problems.append(Diagnostic(f"step {step_path} ('{task.name}') cannot be planned:",
+                                           None, None, path))
+                problems.extend(err.diagnostics)
+    if problems:
+        raise FondueError(problems, exit_code=3)
+
+    def count(steps) -> int:
+        return sum(1 + count(getattr(s, "steps", ())) for s in steps)
+
+    return (f"recipe '{recipe.name}', {_plural(count(recipe.steps), 'step')}, "
+            f"{_plural(len(recipe.previews), 'motion')} planned, scene '{recipe.scene.name}'")

@@ -206,7 +206,9 @@ def infeasible_diagnostics(task: m.Task, err: PlanInfeasible) -> list[Diagnostic
     n = len(err.conflict)
     out = [Diagnostic(
         f"no plan of arm{'s' if len(err.arms) > 1 else ''} {arms} satisfies every constraint "
-        f"(Clarabel: {err.status}); these {n} conflict — drop or change any one of them "
+        + ("(Clarabel: infeasible)" if err.status == "infeasible" else
+           f"(Clarabel stopped with '{err.status}'; a feasibility check proves no plan exists)")
+        + f"; these {n} conflict — drop or change any one of them "
         "and the rest can be met:", None,
         "the set is minimal: each one listed below is needed for the conflict"
         + (f"; the closest plan misses them by {err.miss:.3g} in total (m, m/s)"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -77,11 +78,28 @@ def load_task_text(text: str, file: str = "<task>", check_reach: bool = True) ->
     return task
 
 
+@dataclass
+class StepContext:
+    """What a recipe's motion step takes from its recipe and the world instead of its text.
+
+    ``objects``: the scene's objects (and their frames, ``name.frame``) where they are now;
+    ``bases``: each arm's base (position, [w,x,y,z]); ``starts``: each arm's current pose
+    (None = home); ``defaults``: the recipe's dt / system / planner / tracking nodes.
+    """
+
+    objects: dict[str, m.SceneObject]
+    bases: dict[str, tuple[np.ndarray, np.ndarray]]
+    starts: dict[str, m.Pose | None]
+    defaults: dict[str, YNode]
+    name: str
+
+
 class _TaskBuilder:
-    def __init__(self, reader: Reader, file: str, text: str):
+    def __init__(self, reader: Reader, file: str, text: str, context: StepContext | None = None):
         self.r = reader
         self.file = file
         self.text = text
+        self.context = context
         self.K: int | None = None
         self.duration: float | None = None
         self.knot_dt: float | None = None
@@ -94,26 +112,35 @@ class _TaskBuilder:
 
     def build(self, root: YNode) -> m.Task | None:
         r = self.r
-        top = r.mapping(
-            root, "the task file", required=("fondue", "duration", "arms"),
-            optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects"),
-        )
+        ctx = self.context
+        if ctx is None:
+            top = r.mapping(
+                root, "the task file", required=("fondue", "duration", "arms"),
+                optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects"),
+            )
+        else:  # a recipe's motion step: the scene gives objects and bases, the recipe defaults
+            top = r.mapping(root, "the motion", required=("duration", "arms"),
+                            optional=("name", "dt", "system", "planner", "constraints", "tracking"))
+            if top is not None:
+                top = YMap(top.mark, {**{k: v for k, v in ctx.defaults.items() if k not in top},
+                                      **top.entries}, dict(top.key_marks))
         if top is None:
             return None
-        version = top.get("fondue")
+        version = top.get("fondue") if ctx is None else None
         if version is not None:
             v = version.value if isinstance(version, YScalar) else None
             if v != FORMAT_VERSION or isinstance(v, bool):
                 r.error(f"unsupported format version {v!r}", version,
                         f"this fondue reads `fondue: {FORMAT_VERSION}`")
-        name = r.string(top.get("name"), "name") if "name" in top else Path(self.file).stem
+        default_name = Path(self.file).stem if ctx is None else ctx.name
+        name = r.string(top.get("name"), "name") if "name" in top else default_name
         duration = r.number(top.get("duration"), "duration", positive=True, unit="s")
         dt = r.number(top.get("dt"), "dt", positive=True, unit="s") if "dt" in top else DEFAULT_DT
         system = (r.string(top.get("system"), "system", SYSTEMS) if "system" in top
                   else "double_integrator")
         knot_dt, weight = self._planner(top.get("planner"))
         self._timing(top, duration, dt, knot_dt)
-        self.objects = self._objects(top.get("objects"))
+        self.objects = self._objects(top.get("objects")) if ctx is None else ctx.objects
         arms = self._arms(top.get("arms"), system)
         constraints = self._constraints(top.get("constraints"), arms, system)
         if arms is not None:
@@ -363,6 +390,8 @@ class _TaskBuilder:
     def _arm(self, name: str, node: YNode, key_mark: Mark, system: str | None) -> m.Arm | None:
         r = self.r
         what = f"arms.{name}"
+        if self.context is not None:
+            return self._step_arm(name, node, key_mark, system)
         am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start"))
         if am is None:
             return None
@@ -392,6 +421,34 @@ class _TaskBuilder:
                     "leave velocity out, or plan with system: double_integrator")
             return None
         return m.Arm(name, robot, base_p, base_q, home, start, goal, key_mark)
+
+    def _step_arm(self, name: str, node: YNode, key_mark: Mark, system: str | None) -> m.Arm | None:
+        """An arm of a recipe's motion: base from the scene, start where the arm is now."""
+        r, ctx = self.r, self.context
+        what = f"arms.{name}"
+        if name not in ctx.bases:
+            r.error(f"the scene has no arm '{name}'", key_mark, f"the scene's arms are: {', '.join(ctx.bases)}")
+            return None
+        if isinstance(node, YMap) and "start" in node:
+            r.error(f"{what}.start: in a recipe each arm starts where the previous step left it",
+                    node.key_mark("start"), "remove `start`; add a motion step before this one to go there")
+            return None
+        if isinstance(node, YMap) and "base" in node:
+            r.error(f"{what}.base: the scene places the arms", node.key_mark("base"), "remove `base`")
+            return None
+        am = r.mapping(node, what, required=("goal",))
+        if am is None:
+            return None
+        base_p, base_q = ctx.bases[name]
+        from fondue_cli.task.reach import home_pose
+
+        hp, hq = home_pose(base_p, base_q)
+        home = m.Pose(hp, hq, np.zeros(3), np.zeros(3), am.mark, None, "home")
+        goal = self._pose(am.get("goal"), f"{what}.goal", home, goal=True)
+        if goal is None:
+            return None
+        start = ctx.starts.get(name)
+        return m.Arm(name, "panda", base_p, base_q, home, start, goal, key_mark)
 
     # -- times -----------------------------------------------------------------------------
 
@@ -744,7 +801,8 @@ class _TaskBuilder:
         if node is None:
             return m.Tracking()
         tm = r.mapping(node, "tracking", optional=("controller", "priority", "horizon",
-                                                   "max_position_error", "max_orientation_error"))
+                                                   "max_position_error", "max_orientation_error",
+                                                   "bandwidth", "posture"))
         if tm is None:
             return None
         d = m.Tracking()
@@ -757,6 +815,51 @@ class _TaskBuilder:
                       unit="m") if "max_position_error" in tm else d.max_position_error
         oe = r.number(tm.get("max_orientation_error"), "tracking.max_orientation_error",
                       positive=True, unit="rad") if "max_orientation_error" in tm else d.max_orientation_error
-        if None in (controller, priority, horizon, pe, oe):
+        bw = r.number(tm.get("bandwidth"), "tracking.bandwidth", positive=True, unit="rad/s") \
+            if "bandwidth" in tm else d.bandwidth
+        if bw is not None and bw > 200.0:
+            r.error(f"tracking.bandwidth = {bw:g} rad/s is too high for a 1 kHz loop", tm.get("bandwidth"),
+                    "use at most 200 rad/s (the default is 50)")
+            bw = None
+        posture = d.posture
+        if "posture" in tm:
+            posture = r.vector(tm.get("posture"), "tracking.posture", 7, unit="rad")
+            if posture is not None:
+                from fondue_cli.robot import panda
+
+                outside = [i + 1 for i in range(7)
+                           if not panda.Q_MIN[i] <= posture[i] <= panda.Q_MAX[i]]
+                if outside:
+                    r.error(f"tracking.posture: joint{'s' if len(outside) > 1 else ''} "
+                            f"{', '.join(map(str, outside))} outside the Panda's joint range",
+                            tm.get("posture"), "q_min = " + str(panda.Q_MIN.tolist()) + ", q_max = "
+                            + str(panda.Q_MAX.tolist()) + " rad")
+                    posture = None
+            if posture is None:
+                return None
+        if None in (controller, priority, horizon, pe, oe, bw):
             return None
-        return m.Tracking(controller, priority, horizon, pe, oe)
+        return m.Tracking(controller, priority, horizon, pe, oe, bw, posture)
+
+
+def build_motion(node: YNode, file: str, text: str, context: StepContext, diags: Diagnostics,
+                 check_reach: bool = True) -> m.Task | None:
+    """A recipe's motion step as a Task, every mistake recorded in ``diags`` (None if any)."""
+    n_before = len(diags)
+    builder = _TaskBuilder(Reader(diags), file, text, context)
+    task = builder.build(node)
+    if check_reach:
+        from fondue_cli.task.reach import check_reach as reach
+
+        reach(builder.arms, builder.constraints, diags)
+    return task if len(diags) == n_before else None
+
+
+def read_orientation(reader: Reader, node: YNode, what: str) -> np.ndarray | None:
+    """An orientation in any of the task format's forms -> [w, x, y, z] (or None, recorded)."""
+    return _TaskBuilder(reader, "", "")._orientation(node, what)
+
+
+def read_shape(reader: Reader, node: YNode, name: str) -> dict | None:
+    """A shape mapping ({sphere|box|cylinder: {...}}) -> dict (or None, recorded)."""
+    return _TaskBuilder(reader, "", "")._shape(node, name)

@@ -257,6 +257,8 @@ class Tracking:
     horizon: int = 20  # mpc horizon in control steps
     max_position_error: float = 0.01  # m: the run stops beyond this
     max_orientation_error: float = 0.1  # rad
+    bandwidth: float = 50.0  # rad/s: closed-loop bandwidth of the tracking LQT (R = Q / bandwidth^4)
+    posture: np.ndarray | None = None  # (7,) rad: q_stable of the nullspace posture task; None = start
 
 
 @dataclass(frozen=True)

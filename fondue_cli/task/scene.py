@@ -1,0 +1,263 @@
+"""Scene files: the table, the arms' bases, the objects on the table and the sensors.
+
+A scene is what a recipe's goals are written relative to (docs/recipe-format.md)::
+
+    fondue: 1
+    scene: fonduebot
+    table: {center: [0.55, 0.0], size: [0.9, 1.6], height: 0.0}   # top surface at z = height
+    arms:
+      left:  {base: {position: [0.0, 0.45, 0.0]}}
+      right: {base: {position: [0.0, -0.45, 0.0]}}
+    objects:
+      wine_bottle:
+        position: [0.50, -0.40, 0.11]          # the centre of the shape
+        shape: {cylinder: {radius: 0.035, height: 0.22}}
+        mass: 0.45                             # kg (default 0: fixed in place)
+        frames:                                # named frames in the object's frame
+          grasp: {position: [0, 0, 0.02], orientation: {rpy_deg: [-90, 0, 0]}}
+        contents: {wine_ml: 70 * persons}      # numbers or expressions of the parameters
+    sensors:
+      pot_temperature: {model: caquelon, burner: burner}   # or {port: /dev/ttyUSB0}
+
+Poses may be written ``relative_to`` an object or one of its frames (``wine_bottle.grasp``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.task import expressions as ex
+from fondue_cli.task import model as m
+from fondue_cli.task.load import FORMAT_VERSION, read_orientation, read_shape
+from fondue_cli.task.reader import Reader
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+
+CONTENTS = ("wine_ml", "cheese_g")  # what pours from one object into another
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """An object of the scene as the file gives it (world frame, at the start)."""
+
+    name: str
+    position: np.ndarray  # (3,) m, the centre of the shape
+    orientation: np.ndarray  # (4,) [w, x, y, z]
+    shape: dict | None
+    mass: float  # kg; 0 = fixed to the table
+    frames: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (position, [w,x,y,z]) in the object frame
+    contents: dict[str, ex.Expression]  # e.g. wine_ml -> 70 * persons
+    mark: Mark | None = None
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A sensor: the simulated thermal model of ``model`` (heated by ``burner``) or a serial port."""
+
+    name: str
+    model: str | None = None
+    burner: str | None = None
+    port: str | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    mark: Mark | None = None
+
+
+@dataclass(frozen=True)
+class Table:
+    center: np.ndarray  # (2,) m
+    size: np.ndarray  # (2,) m
+    height: float  # m, z of the top surface
+
+
+@dataclass(frozen=True)
+class Scene:
+    file: str
+    name: str
+    table: Table | None
+    bases: dict[str, tuple[np.ndarray, np.ndarray]]  # arm -> (position, [w,x,y,z])
+    objects: dict[str, ObjectSpec]
+    sensors: dict[str, SensorSpec]
+
+    def names(self) -> set[str]:
+        """Names an expression of a recipe may read from the world."""
+        out = set(self.sensors)
+        for obj in self.objects.values():
+            out |= {f"{obj.name}.{c}" for c in CONTENTS}
+        return out
+
+
+def world_objects(scene: Scene, poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+                  ) -> dict[str, m.SceneObject]:
+    """Objects and their frames (``name.frame``) where they are: the scene's poses, or ``poses``."""
+    out: dict[str, m.SceneObject] = {}
+    for obj in scene.objects.values():
+        p, q = (poses or {}).get(obj.name, (obj.position, obj.orientation))
+        out[obj.name] = m.SceneObject(obj.name, np.asarray(p, float), np.asarray(q, float), obj.shape, obj.mark)
+        R = quat.to_matrix(q)
+        for fname, (fp, fq) in obj.frames.items():
+            out[f"{obj.name}.{fname}"] = m.SceneObject(
+                f"{obj.name}.{fname}", p + R @ fp, quat.multiply(q, fq), None, obj.mark)
+    return out
+
+
+def load_scene(path: str | Path) -> Scene:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise FondueError([Diagnostic(f"cannot read the scene {path}: {err.strerror or err}", None,
+                                      "check the path (relative paths are from the recipe's folder)")])
+    diags = Diagnostics(str(path))
+    scene = read_scene(parse_yaml(text, str(path)), str(path), Reader(diags))
+    diags.raise_if_any()
+    return scene
+
+
+def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Scene | None:
+    """A scene from its YAML mapping (a file's root, or a recipe's inline ``scene:``)."""
+    sm = r.mapping(node, what, required=("arms",),
+                   optional=("fondue", "scene", "table", "objects", "sensors"))
+    if sm is None:
+        return None
+    if "fondue" in sm:
+        v = sm.get("fondue").value if isinstance(sm.get("fondue"), YScalar) else None
+        if v != FORMAT_VERSION:
+            r.error(f"unsupported format version {v!r}", sm.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+    name = r.string(sm.get("scene"), "scene") if "scene" in sm else Path(file).stem
+    table = _table(r, sm.get("table")) if "table" in sm else None
+    bases = _bases(r, sm.get("arms"))
+    objects = _objects(r, sm.get("objects"))
+    sensors = _sensors(r, sm.get("sensors"), objects)
+    if name is None or bases is None:
+        return None
+    return Scene(file, name, table, bases, objects, sensors)
+
+
+def _table(r: Reader, node: YNode) -> Table | None:
+    tm = r.mapping(node, "table", required=("center", "size"), optional=("height",))
+    if tm is None:
+        return None
+    c = r.vector(tm.get("center"), "table.center", 2, unit="m")
+    s = r.vector(tm.get("size"), "table.size", 2, unit="m")
+    h = r.number(tm.get("height"), "table.height", unit="m") if "height" in tm else 0.0
+    if s is not None and np.any(s <= 0):
+        r.error("table.size must be positive", tm.get("size"))
+        s = None
+    return None if c is None or s is None or h is None else Table(c, s, h)
+
+
+def _bases(r: Reader, node: YNode) -> dict | None:
+    am = r.mapping(node, "arms", optional=node.keys() if isinstance(node, YMap) else ())
+    if am is None:
+        return None
+    out = {}
+    for name in am.keys():
+        bm = r.mapping(am.get(name), f"arms.{name}", required=("base",), optional=("robot",))
+        if bm is None:
+            continue
+        if "robot" in bm:
+            r.string(bm.get("robot"), f"arms.{name}.robot", ("panda",))
+        base = r.mapping(bm.get("base"), f"arms.{name}.base", required=("position",), optional=("orientation",))
+        if base is None:
+            continue
+        p = r.vector(base.get("position"), f"arms.{name}.base.position", unit="m")
+        q = read_orientation(r, base.get("orientation"), f"arms.{name}.base.orientation") \
+            if "orientation" in base else np.array([1.0, 0, 0, 0])
+        if p is not None and q is not None:
+            out[name] = (p, q)
+    if not am.keys():
+        r.error("the scene has no arms", am)
+    return out
+
+
+def _expression(r: Reader, node: YNode, what: str, want: str = "number") -> ex.Expression | None:
+    if not isinstance(node, YScalar) or node.value is None or isinstance(node.value, bool):
+        r.error(f"{what} must be a number or an expression such as `70 * persons`", node)
+        return None
+    try:
+        return ex.parse(node.value, want)
+    except ex.ExpressionError as err:
+        mark = node.mark
+        r.error(f"{what}: {err}", Mark(mark.file, mark.line, mark.column + err.column - 1))
+        return None
+
+
+def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
+    out: dict[str, ObjectSpec] = {}
+    om = r.mapping(node, "objects", optional=node.keys() if isinstance(node, YMap) else ())
+    if om is None:
+        return out
+    for name in om.keys():
+        what = f"objects.{name}"
+        if "." in name:
+            r.error(f"object name '{name}' has a dot, which separates an object from its frames",
+                    om.key_mark(name), "use letters, digits and _")
+            continue
+        item = r.mapping(om.get(name), what, required=("position",),
+                         optional=("orientation", "shape", "mass", "frames", "contents"))
+        if item is None:
+            continue
+        p = r.vector(item.get("position"), f"{what}.position", unit="m")
+        q = read_orientation(r, item.get("orientation"), f"{what}.orientation") \
+            if "orientation" in item else np.array([1.0, 0, 0, 0])
+        shape = read_shape(r, item.get("shape"), name) if "shape" in item else None
+        mass = r.number(item.get("mass"), f"{what}.mass", nonnegative=True, unit="kg") if "mass" in item else 0.0
+        frames: dict = {}
+        if "frames" in item:
+            fm = r.mapping(item.get("frames"), f"{what}.frames",
+                           optional=item.get("frames").keys() if isinstance(item.get("frames"), YMap) else ())
+            for fname in (fm.keys() if fm is not None else []):
+                fw = f"{what}.frames.{fname}"
+                f = r.mapping(fm.get(fname), fw, required=("position",), optional=("orientation",))
+                if f is None:
+                    continue
+                fp = r.vector(f.get("position"), f"{fw}.position", unit="m")
+                fq = read_orientation(r, f.get("orientation"), f"{fw}.orientation") \
+                    if "orientation" in f else np.array([1.0, 0, 0, 0])
+                if fp is not None and fq is not None:
+                    frames[fname] = (fp, fq)
+        contents: dict = {}
+        if "contents" in item:
+            cm = r.mapping(item.get("contents"), f"{what}.contents", optional=CONTENTS)
+            for cname in (cm.keys() if cm is not None else []):
+                e = _expression(r, cm.get(cname), f"{what}.contents.{cname}")
+                if e is not None:
+                    contents[cname] = e
+        if p is not None and q is not None and mass is not None and ("shape" not in item or shape):
+            out[name] = ObjectSpec(name, p, q, shape, mass, frames, contents, item.mark)
+    return out
+
+
+def _sensors(r: Reader, node: YNode | None, objects: dict[str, ObjectSpec]) -> dict[str, SensorSpec]:
+    out: dict[str, SensorSpec] = {}
+    sm = r.mapping(node, "sensors", optional=node.keys() if isinstance(node, YMap) else ())
+    if sm is None:
+        return out
+    params = ("power_w", "efficiency", "loss_w_per_k", "ambient_c")
+    for name in sm.keys():
+        what = f"sensors.{name}"
+        s = r.mapping(sm.get(name), what, optional=("model", "burner", "port") + params)
+        if s is None:
+            continue
+        if ("model" in s) == ("port" in s):
+            r.error(f"{what} needs exactly one of `model: OBJECT` (the simulated thermal model of "
+                    "that pot) or `port: /dev/tty...` (a serial probe)", s)
+            continue
+        spec = {}
+        for key in ("model", "burner"):
+            if key in s:
+                obj = r.string(s.get(key), f"{what}.{key}")
+                if obj is not None and obj not in objects:
+                    r.error(f"{what}.{key} names the unknown object '{obj}'", s.get(key),
+                            f"the scene's objects are: {', '.join(objects) or 'none'}")
+                    obj = None
+                spec[key] = obj
+        port = r.string(s.get("port"), f"{what}.port") if "port" in s else None
+        values = {k: r.number(s.get(k), f"{what}.{k}", positive=True) for k in params if k in s}
+        out[name] = SensorSpec(name, spec.get("model"), spec.get("burner"), port,
+                               {k: v for k, v in values.items() if v is not None}, s.mark)
+    return out

@@ -1,0 +1,58 @@
+# The FondueBot's table (thesis 4.2.1, fig. 4.10): two Pandas side by side facing the table,
+# the caquelon on its burner between them, the wine and the spatula on the right arm's side,
+# the cheese on the left's, a serving place at the front left. Positions are the centres of
+# the shapes, in metres, world frame (z up, the table top at z = 0). Frames are where a
+# gripper takes an object: the tool frame's pose (between the fingertips) in the object's frame.
+fondue: 1
+scene: fonduebot
+table: {center: [0.55, 0.0], size: [0.9, 1.6], height: 0.0}
+arms:
+  left:  {base: {position: [0.0, 0.45, 0.0]}}
+  right: {base: {position: [0.0, -0.45, 0.0]}}
+objects:
+  burner:
+    position: [0.55, 0.0, 0.02]
+    shape: {cylinder: {radius: 0.10, height: 0.04}}
+  caquelon:                                   # the fondue pot, on the burner
+    position: [0.55, 0.0, 0.09]
+    shape: {cylinder: {radius: 0.10, height: 0.10}}
+    mass: 1.5
+    frames:
+      handle: {position: [0.0, 0.17, 0.03], orientation: {rpy_deg: [180, 0, 90]}}  # from above, across
+      opening: {position: [0.0, 0.0, 0.05]}
+  probe:                                      # the PT1000, clipped on the pot's rim
+    position: [0.55, -0.085, 0.15]
+    shape: {cylinder: {radius: 0.004, height: 0.12}}
+  wine_bottle:                                # 1.4 dl: 0.7 dl per person
+    position: [0.45, -0.32, 0.09]
+    shape: {cylinder: {radius: 0.03, height: 0.18}}
+    mass: 0.35
+    frames:
+      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, 0]}}   # from the side, fingers across
+      mouth: {position: [0.0, 0.0, 0.09]}
+    contents: {wine_ml: 70 * persons}
+  cheese_pack:                                # 400 g: 200 g per person
+    position: [0.45, 0.32, 0.03]
+    shape: {box: {size: [0.10, 0.06, 0.06]}}
+    mass: 0.40
+    frames:
+      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [180, 0, 0]}}     # from above
+      mouth: {position: [0.0, 0.0, 0.03]}   # the open top
+    contents: {cheese_g: 200 * persons}
+  spatula_support:
+    position: [0.35, -0.18, 0.05]
+    shape: {box: {size: [0.05, 0.05, 0.10]}}
+  spatula:                                    # upright on its raised support
+    position: [0.35, -0.18, 0.20]
+    shape: {box: {size: [0.015, 0.03, 0.20]}}
+    mass: 0.06
+    frames:
+      grasp: {position: [0.0, 0.0, 0.04], orientation: {rpy_deg: [0, 90, 0]}}
+      tip: {position: [0.0, 0.0, -0.10]}
+  serving_place:                              # where the fondue is served (a marker: no shape)
+    position: [0.60, 0.30, 0.09]
+  bottle_place: {position: [0.45, -0.32, 0.09]}   # where things are put back
+  cheese_place: {position: [0.45, 0.32, 0.03]}
+  spatula_place: {position: [0.35, -0.18, 0.20]}
+sensors:
+  pot_temperature: {model: caquelon, burner: burner}
