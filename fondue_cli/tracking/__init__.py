@@ -1,0 +1,16 @@
+"""Trackers: make the arms follow the plan (thesis 3.2), one control cycle at a time.
+
+* :mod:`.state`: :class:`RobotState` (what a backend measures), :class:`Command` (what it gets);
+* :mod:`.reference`: the plan per sample, in the backend's discretisation;
+* :mod:`.lqr`, :mod:`.orientation`: per-axis DP LQT gains, the orientation LQT/MPC on S³;
+* :mod:`.priority`, :mod:`.posture`: position/orientation priority, the nullspace posture;
+* :mod:`.ik`, :mod:`.osc`, :mod:`.mpc`: the three trackers; :mod:`.factory`: pick one;
+* :mod:`.safety`: saturation, stop conditions and the hold after a stop.
+"""
+
+from .factory import CONTROLLERS, make_tracker
+from .reference import Discretization, Reference
+from .state import TORQUE, VELOCITY, Command, RobotState
+
+__all__ = ["CONTROLLERS", "Command", "Discretization", "Reference", "RobotState", "TORQUE",
+           "VELOCITY", "make_tracker"]

@@ -1,0 +1,34 @@
+"""Build the tracker a task asks for: ``make_tracker("osc", model, reference, tracking)``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.task.model import Tracking
+
+from .base import TaskTracker
+from .ik import IKTracker
+from .mpc import MPCTracker
+from .osc import OSCTracker
+from .reference import Reference
+
+TRACKERS: dict[str, type[TaskTracker]] = {"ik": IKTracker, "osc": OSCTracker, "mpc": MPCTracker}
+CONTROLLERS = tuple(TRACKERS)
+
+
+def make_tracker(controller: str, model: PandaModel, reference: Reference, tracking: Tracking,
+                 q_start: np.ndarray | None = None) -> TaskTracker:
+    """The tracker ``controller`` (ik | osc | mpc) for one arm, with the task's settings.
+
+    ``q_start`` is the arm's configuration at the plan's start: the posture task pulls
+    towards it unless the task sets ``tracking.posture``.
+    """
+    if controller not in TRACKERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, not {controller!r}")
+    posture = tracking.posture if tracking.posture is not None else q_start
+    kw = dict(priority=tracking.priority, bandwidth=tracking.bandwidth, horizon=tracking.horizon,
+              posture=posture)
+    if controller == "mpc":
+        kw["q_start"] = q_start
+    return TRACKERS[controller](model, reference, **kw)

@@ -1,0 +1,55 @@
+"""``ik``: joint velocities by inverse kinematics of the DP LQT's task velocity (3.2.1, 3.2.2).
+
+Single integrator per axis (:mod:`.lqr`, R = 1/ω²): the converged DP policy with the plan's
+own step as feedforward commands the task velocity
+
+    ẋ* = (pₖ₊₁ − pₖ)/dt + k (pₖ − p) − (dt/2) J̇_T q̇
+
+The feedforward is the exact velocity of the plan over the step; the last term is the
+second-order kinematics (2.1.2) of the step, ``p(q + dt q̇) = p + dt J q̇ + dt²/2 J̇ q̇``, so
+that the arm lands on pₖ₊₁ to O(dt³). Orientation: the single-integrator LQT/MPC on S³
+(:mod:`.orientation`) with the step's mean angular velocity as feedforward,
+``w* = ũ + k φ + f_k − (dt/2) J̇_R q̇``. Then ``q̇ = J⁺ [ẋ*; w*] + N q̇₀`` with the M-weighted
+J⁺ (2.1.2) and the posture q̇₀ (4.2.4) in the nullspace (:mod:`.priority`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import TaskTracker
+from .lqr import axis_system, stationary_gain
+from .orientation import OrientationPreview
+from .state import VELOCITY, RobotState
+
+
+class IKTracker(TaskTracker):
+    """Velocity control: DP LQT (single integrator) → inverse kinematics."""
+
+    name = "ik"
+    mode = VELOCITY
+    order = 1
+
+    def __init__(self, model, reference, **kw) -> None:
+        super().__init__(model, reference, **kw)
+        self.system = axis_system(1, self.dt, self.bandwidth)
+        K, _ = stationary_gain(self.system)
+        self.k_gain = float(K[0, 0])
+        self._on_reference()
+
+    def _on_reference(self) -> None:
+        ref = self.ref
+        self.preview = OrientationPreview(ref, self.system, self.horizon)
+        mean_w = ref.w + 0.5 * ref.dt * ref.dw  # the step's mean angular velocity
+        self.ff = np.ascontiguousarray(np.concatenate([ref.v_step, mean_w + self.preview.f], axis=1))
+        self.ang = np.ascontiguousarray(mean_w[:, :, None])
+
+    def _command(self, state: RobotState, k: int) -> None:
+        m = self.model
+        v = self.task
+        np.multiply(self.e, self.k_gain, out=v)
+        v += self.ff[k]
+        v -= (0.5 * self.dt) * m.jdot_qdot()
+        v[3:] -= self.half_phi_cross(self.ang[k])[:, 0]
+        dq0 = self.posture.velocity(state.q)
+        self.resolver.velocity(m, v, dq0, self.command.dq)

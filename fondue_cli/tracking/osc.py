@@ -1,0 +1,65 @@
+"""``osc``: operational space control of the DP LQT's task acceleration (thesis 3.2.1, 3.2.2).
+
+Position: the double-integrator DP LQT of 2.2.2 per axis (:mod:`.lqr`), whose converged
+policy with the plan's own control as feedforward is::
+
+    ẍ* = ūₖ + k_p (pₖ − p) + k_v (wₖ − ν_T)
+
+(ū, w, ν per :class:`~.reference.Discretization`). Orientation: the LQT/MPC on S³ of
+:mod:`.orientation`, ``ẇ* = ũₖ + k_p φ + k_v (w̃ₖ − ν_R) + f_k``, φ = log(R_plan Rᵀ), with
+the reference's angular velocity and acceleration transported to the current orientation
+and f_k the horizon's defect term. The torque is ``τ = Jᵀ(Λ [ẍ*; ẇ*] + μ + p) + Nᵀ(M q̈₀ + h)``
+with the true Λ (2.1.3) and the posture q̈₀ in the nullspace (:mod:`.priority`,
+:mod:`.posture`): the thesis's "identity Λ" hotfix (4.1.3) is not needed — Λ's small
+rotational rows are the wrist's small inertia, and the exact model accelerates it as asked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import TaskTracker
+from .lqr import axis_system, stationary_gain
+from .orientation import OrientationPreview
+from .state import TORQUE, RobotState
+
+
+class OSCTracker(TaskTracker):
+    """Torque control: DP LQT position + manifold LQT/MPC orientation → OS dynamics."""
+
+    name = "osc"
+    mode = TORQUE
+    order = 2
+
+    def __init__(self, model, reference, **kw) -> None:
+        super().__init__(model, reference, **kw)
+        self.system = axis_system(2, self.dt, self.bandwidth, self.disc.semi_implicit)
+        K, _ = stationary_gain(self.system)
+        self.kp, self.kv = float(K[0, 0]), float(K[0, 1])
+        self._ev = np.zeros(6)
+        self._on_reference()
+
+    def _on_reference(self) -> None:
+        ref = self.ref
+        self.preview = OrientationPreview(ref, self.system, self.horizon)
+        # per sample: [v_ref; w_ref], [ū; ũ + f], and the angular pair for the transport
+        self.vel = np.ascontiguousarray(np.concatenate([ref.v_ref, ref.w_ref], axis=1))
+        self.ff = np.ascontiguousarray(np.concatenate([ref.a_ff, ref.dw_ff + self.preview.f], axis=1))
+        self.ang = np.ascontiguousarray(np.stack([ref.w_ref, ref.dw_ff], axis=2))  # (n, 3, 2)
+
+    def _gains(self, k: int, e: np.ndarray, ev: np.ndarray, out: np.ndarray) -> None:
+        """``out = ff + k_p e + k_v ev`` (6): the LQT's policy (mpc changes the position rows)."""
+        np.multiply(e, self.kp, out=out)
+        out += self.kv * ev
+        out += self.ff[k]
+
+    def _command(self, state: RobotState, k: int) -> None:
+        ev = self._ev
+        np.subtract(self.vel[k], self.nu, out=ev)
+        T = self.half_phi_cross(self.ang[k])  # ½ φ × [w_ref, ũ]
+        ev[3:] -= T[:, 0]
+        a = self.task
+        self._gains(k, self.e, ev, a)
+        a[3:] -= T[:, 1]
+        ddq0 = self.posture.acceleration(state.q, state.dq)
+        self.resolver.torque(self.model, a, ddq0, self.command.tau)

@@ -1,0 +1,187 @@
+"""Limits and stops: saturate every command, stop the run when it cannot go on safely.
+
+Every cycle :class:`Guard` checks the measured state and the tracker's command (thesis
+4.2.4: the Panda stops itself when its limits are violated; fondue stops first, and says
+why):
+
+* NaN or infinity in the state or the command: stop at once;
+* a joint within ``q_margin`` of its position limit, or 1 % faster than its velocity limit:
+  stop at once (no command can be saturated into respecting a position limit in time);
+* the command beyond the torque limit (torque control) or the velocity limit (velocity
+  control): clipped to the limit; if a limit would need to be exceeded for longer than
+  ``saturation_time`` without a break, stop;
+* tracking error beyond the task's ``max_position_error`` / ``max_orientation_error``: stop.
+
+The loop never formats a string: :meth:`Guard.check` returns a code and keeps the numbers;
+:meth:`Guard.reason` writes the sentence once the run has stopped. After a stop,
+:class:`Hold` brings the arm to rest and holds it: a damped spring around the configuration
+where it was stopped, with gravity compensation (torque control), or a joint velocity ramp
+down to zero within the acceleration limits (velocity control).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fondue_cli.robot.model import JointLimits, PandaModel
+
+from .state import TORQUE, VELOCITY, Command, RobotState
+
+OK = 0
+NAN = 1
+POSITION_LIMIT = 2
+VELOCITY_LIMIT = 3
+SATURATION = 4
+POSITION_ERROR = 5
+ORIENTATION_ERROR = 6
+COLLISION = 7
+JOINT_ERROR = 8
+
+KINDS = {
+    OK: "ok", NAN: "nan", POSITION_LIMIT: "joint_position_limit", VELOCITY_LIMIT: "joint_velocity_limit",
+    SATURATION: "saturation", POSITION_ERROR: "position_error", ORIENTATION_ERROR: "orientation_error",
+    COLLISION: "collision", JOINT_ERROR: "joint_error",
+}
+
+
+class Guard:
+    """Per-arm limit checks and saturation for one control mode (see the module docstring).
+
+    Args:
+        limits: the Panda's joint limits.
+        mode: :data:`~.state.TORQUE` or :data:`~.state.VELOCITY`.
+        dt: control period (s).
+        max_position_error, max_orientation_error: the task's bounds (m, rad); None = no check.
+        saturation_time: how long (s) a limit may be needed beyond without a break.
+        q_margin: distance (rad) to a position limit that stops the run.
+    """
+
+    def __init__(self, limits: JointLimits, mode: int, dt: float,
+                 max_position_error: float | None = None, max_orientation_error: float | None = None,
+                 saturation_time: float = 0.05, q_margin: float = 0.005) -> None:
+        self.limits = limits
+        self.mode = mode
+        self.q_lo = limits.q_min + q_margin
+        self.q_hi = limits.q_max - q_margin
+        self.dq_max = np.asarray(limits.dq_max, float)
+        self.dq_stop = 1.01 * self.dq_max  # measured velocity: 1 % over the limit stops
+        self.tau_max = np.asarray(limits.tau_max, float)
+        self.cmd_max = self.tau_max if mode == TORQUE else self.dq_max
+        self.max_position_error = max_position_error
+        self.max_orientation_error = max_orientation_error
+        self.saturation_cycles = max(1, int(round(saturation_time / dt)))
+        self.saturated_for = 0
+        self.saturated_cycles_total = 0
+        self.code = OK
+        self.joint = -1
+        self.value = 0.0
+        self.bound = 0.0
+        self._clipped = np.zeros(7)
+
+    def check(self, state: RobotState, command: Command, position_error: float = 0.0,
+              orientation_error: float = 0.0) -> int:
+        """Check the cycle, saturate ``command`` in place; returns :data:`OK` or a stop code."""
+        q, dq = state.q, state.dq
+        u = command.tau if self.mode == TORQUE else command.dq
+        if not (math.isfinite(float(q.sum() + dq.sum())) and math.isfinite(float(u.sum()))
+                and math.isfinite(position_error) and math.isfinite(orientation_error)):
+            return self._stop(NAN, -1, math.nan, 0.0)
+        if (q < self.q_lo).any() or (q > self.q_hi).any():
+            j = int(np.argmax(np.maximum(self.q_lo - q, q - self.q_hi)))
+            return self._stop(POSITION_LIMIT, j, float(q[j]), float(self.q_lo[j] if q[j] < self.q_lo[j] else self.q_hi[j]))
+        if (np.abs(dq) > self.dq_stop).any():
+            j = int(np.argmax(np.abs(dq) / self.dq_max))
+            return self._stop(VELOCITY_LIMIT, j, float(dq[j]), float(self.dq_max[j]))
+        if self.max_position_error is not None and position_error > self.max_position_error:
+            return self._stop(POSITION_ERROR, -1, position_error, self.max_position_error)
+        if self.max_orientation_error is not None and orientation_error > self.max_orientation_error:
+            return self._stop(ORIENTATION_ERROR, -1, orientation_error, self.max_orientation_error)
+        np.clip(u, -self.cmd_max, self.cmd_max, out=self._clipped)
+        if (self._clipped != u).any():
+            self.saturated_for += 1
+            self.saturated_cycles_total += 1
+            if self.saturated_for >= self.saturation_cycles:
+                j = int(np.argmax(np.abs(u) / self.cmd_max))
+                value = float(u[j])
+                u[:] = self._clipped
+                return self._stop(SATURATION, j, value, float(self.cmd_max[j]))
+            u[:] = self._clipped
+        else:
+            self.saturated_for = 0
+        return OK
+
+    def _stop(self, code: int, joint: int, value: float, bound: float) -> int:
+        self.code, self.joint, self.value, self.bound = code, joint, value, bound
+        return code
+
+    def reason(self, arm: str, t: float) -> str:
+        """The stop as a sentence a user can act on (call after a stop, not in the loop)."""
+        j = f"joint {self.joint + 1}" if self.joint >= 0 else ""
+        c = self.code
+        if c == NAN:
+            return f"arm '{arm}': the state or the command became NaN at t = {t:.3f} s"
+        if c == POSITION_LIMIT:
+            return (f"arm '{arm}': {j} reached its position limit ({self.value:.3f} rad, limit "
+                    f"{self.bound:.3f} rad) at t = {t:.3f} s; move the goal or the constraints away "
+                    "from the edge of the workspace, or set a tracking.posture farther from the limit")
+        if c == VELOCITY_LIMIT:
+            return (f"arm '{arm}': {j} moved at {self.value:.2f} rad/s, beyond its limit "
+                    f"{self.bound:.2f} rad/s, at t = {t:.3f} s; make the task longer (duration)")
+        if c == SATURATION:
+            what = "torque" if self.mode == TORQUE else "velocity"
+            unit = "N m" if self.mode == TORQUE else "rad/s"
+            return (f"arm '{arm}': {j} needed a {what} of {self.value:.2f} {unit} beyond its limit "
+                    f"{self.bound:.2f} {unit} for {self.saturation_cycles} cycles at t = {t:.3f} s; "
+                    "make the task slower (a longer duration) or the motion smaller")
+        if c == POSITION_ERROR:
+            return (f"arm '{arm}': tracking error {self.value * 1000:.2f} mm exceeded "
+                    f"tracking.max_position_error = {self.bound * 1000:.2f} mm at t = {t:.3f} s")
+        if c == ORIENTATION_ERROR:
+            return (f"arm '{arm}': orientation error {self.value:.4f} rad exceeded "
+                    f"tracking.max_orientation_error = {self.bound:.4f} rad at t = {t:.3f} s")
+        return f"arm '{arm}': stopped ({KINDS.get(c, c)}) at t = {t:.3f} s"
+
+
+class Hold:
+    """Brings one arm to rest and holds it where it stopped (see the module docstring).
+
+    Torque: ``τ = g + M (ω² (q_hold − q) − 2 ω q̇)``, saturated; velocity: each joint's
+    velocity command ramps down to zero at half its acceleration limit.
+    """
+
+    def __init__(self, model: PandaModel, mode: int, dt: float, bandwidth: float = 20.0) -> None:
+        self.model = model
+        self.mode = mode
+        self.dt = dt
+        self.k = float(bandwidth)
+        self.q_hold = np.zeros(7)
+        self.command = Command(mode=mode)
+        self.tau_max = np.asarray(model.limits.tau_max, float)
+        self.dv = 0.5 * np.asarray(model.limits.ddq_max, float) * dt
+        self._a = np.zeros(7)
+
+    def start(self, state: RobotState, last: Command | None = None) -> None:
+        """Latch the configuration to hold; ``last`` is the last command sent (velocity ramp)."""
+        self.q_hold[:] = state.q
+        if self.mode == VELOCITY:
+            self.command.dq[:] = last.dq if last is not None and last.mode == VELOCITY else state.dq
+
+    def step(self, state: RobotState) -> Command:
+        cmd = self.command
+        if self.mode == TORQUE:
+            m = self.model
+            m.update(state.q, state.dq)
+            np.subtract(self.q_hold, state.q, out=self._a)
+            self._a *= self.k * self.k
+            self._a -= (2.0 * self.k) * state.dq
+            np.matmul(m.mass_matrix(), self._a, out=cmd.tau)
+            cmd.tau += m.gravity()
+            np.clip(cmd.tau, -self.tau_max, self.tau_max, out=cmd.tau)
+        else:
+            v = cmd.dq
+            np.clip(v, -np.inf, np.inf, out=v)
+            shrink = np.minimum(np.abs(v), self.dv)
+            v -= np.sign(v) * shrink
+        return cmd

@@ -1,0 +1,203 @@
+"""Tracker building blocks, checked against independent computations (no simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.geometry import sphere
+from fondue_cli.lqt.riccati import riccati_gains
+from fondue_cli.robot import panda
+from fondue_cli.robot.model import PANDA_LIMITS, PandaModel
+from fondue_cli.tracking import orientation as ori
+from fondue_cli.tracking import safety
+from fondue_cli.tracking.lqr import axis_system, preview_weights, stationary_gain
+from fondue_cli.tracking.mpc import HorizonGains
+from fondue_cli.tracking.priority import Resolver, hierarchical
+from fondue_cli.tracking.reference import Discretization, Reference
+from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
+
+
+@pytest.fixture(scope="module")
+def model() -> PandaModel:
+    return PandaModel()
+
+
+def test_stationary_gain_is_the_limit_of_the_dp_recursion():
+    for order, semi in ((1, False), (2, False), (2, True)):
+        s = axis_system(order, 1e-3, 50.0, semi)
+        K, P = stationary_gain(s)
+        T = 4000
+        g = riccati_gains(s.A, s.B, np.zeros((T, order)), np.repeat(s.Q[None], T, 0),
+                          np.repeat(s.R[None], T - 1, 0))
+        np.testing.assert_allclose(K, g.K[0], rtol=1e-9)
+    # close to the continuous-time Butterworth gains [ω², √2 ω] (and ω for order 1)
+    K2, _ = stationary_gain(axis_system(2, 1e-3, 50.0))
+    np.testing.assert_allclose(K2[0], [2500.0, np.sqrt(2) * 50.0], rtol=0.1)
+    K1, _ = stationary_gain(axis_system(1, 1e-3, 50.0))
+    assert K1[0, 0] == pytest.approx(50.0, rel=0.05)
+
+
+def test_chart_maps_are_the_sphere_maps():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x = quat.normalize(rng.normal(size=4))
+        y = quat.normalize(x + 0.3 * rng.normal(size=4))
+        w = rng.normal(size=3)
+        expected = quat.angular_velocity(x, sphere.transport(quat.hemisphere_align(x, y), x,
+                                                            quat.quat_rate(quat.hemisphere_align(x, y), w)))
+        np.testing.assert_allclose(ori.chart_transport(x, y, w), expected, atol=1e-12)
+        np.testing.assert_allclose(ori.rotation_vector(ori.qmul(y, ori.qconj(x))),
+                                   2 * quat.H(x) @ quat.log_orientation(x, y), atol=1e-12)
+
+
+def rotating_reference(disc: Discretization, n: int = 800, angle: float = 1.0) -> Reference:
+    """Minimum-jerk slerp about a tilted axis, plus a curved position, exact derivatives."""
+    t = np.arange(n) * disc.dt
+    T = t[-1]
+    s = t / T
+    th = angle * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    dth = angle * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+    ddth = angle * (60 * s - 180 * s**2 + 120 * s**3) / T**2
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    q0 = quat.from_rpy(np.pi, 0.0, 0.0)
+    q = ori.qmul(quat.from_axis_angle(np.broadcast_to(axis, (n, 3)), th), np.broadcast_to(q0, (n, 4)))
+    # position: 15 cm along d on the same timing, bent sideways by 3 cm (exact derivatives)
+    sg, dsg, ddsg = (x / angle for x in (th, dth, ddth))
+    d, e, c = np.array([0.1, 0.05, -0.1]), np.array([0.0, 1.0, 0.0]), 0.03
+    p0 = np.array([0.4, 0.0, 0.45])
+    p = p0 + sg[:, None] * d + (c * np.sin(np.pi * sg))[:, None] * e
+    dir_ = d + (c * np.pi * np.cos(np.pi * sg))[:, None] * e
+    v = dsg[:, None] * dir_
+    a = ddsg[:, None] * dir_ - (dsg**2 * c * np.pi**2 * np.sin(np.pi * sg))[:, None] * e
+    return Reference(t, p, v, a, q, dth[:, None] * axis, ddth[:, None] * axis, disc)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_orientation_mpc_first_control_matches_the_full_projection(order):
+    """f_k (precomputed in the plan's chart) + the per-cycle terms = the thesis's per-cycle
+    projection of the horizon at the current orientation and a DP LQT over it."""
+    disc = Discretization(1e-3, semi_implicit=(order == 2))
+    ref = rotating_reference(disc)
+    system = axis_system(order, disc.dt, 50.0, disc.semi_implicit)
+    H = 20
+    prev = ori.OrientationPreview(ref, system, H)
+    K, P = stationary_gain(system)
+    ell = preview_weights(system, H)[:, 0, :]
+    for k, angle, tol in ((400, 0.0, 1e-9), (400, 2e-4, 2e-3), (700, 2e-4, 2e-3)):
+        check_first_control(ref, system, prev, K, ell, H, order, disc, k, angle, tol)
+    assert np.abs(prev.f).max() < 1e-2 * np.abs(ref.dw).max()  # small, but not nothing
+
+
+def check_first_control(ref, system, prev, K, ell, H, order, disc, k, angle, tol):
+    """On the plan (angle 0) the precomputed f_k is exact; off it, the defects' dependence on
+    the error is O(|φ| |w| H dt): relative tolerance ``tol``."""
+    err = quat.from_axis_angle(np.array([1.0, 2.0, -1.0]) / np.sqrt(6), angle)
+    x = ori.qmul(err, ref.quat[k])  # the current orientation, slightly off the plan
+    w_now = ref.w_ref[k] + (np.array([1e-4, -2e-4, 5e-5]) if angle else 0.0)
+    mu, u = ori.project_horizon(ref, k, x, H, order)
+    c = ori.defects(system, mu, u)
+    x0 = np.zeros(3 * order)
+    if order == 2:
+        x0[3:] = w_now
+    mu0 = mu[0].reshape(order, 3)
+    full = u[0] + (K[0] @ (mu0 - x0.reshape(order, 3))) + np.einsum("ja,jac->c", ell, c)
+    # the tracker's cycle: φ, first-order transport, precomputed f_k
+    phi = pin.log3(quat.to_matrix(ref.quat[k]) @ quat.to_matrix(x).T)
+    half = lambda v: v - 0.5 * np.cross(phi, v)  # noqa: E731
+    if order == 2:
+        fast = half(ref.dw_ff[k]) + K[0, 0] * phi + K[0, 1] * (half(ref.w_ref[k]) - w_now) + prev.f[k]
+    else:
+        fast = half(ref.w[k] + 0.5 * disc.dt * ref.dw[k]) + K[0, 0] * phi + prev.f[k]
+    scale = max(np.abs(full).max(), np.abs(ref.dw).max())
+    np.testing.assert_allclose(fast, full, atol=tol * scale)
+
+
+def test_stacked_resolution_is_the_hierarchy_and_realises_the_task(model):
+    rng = np.random.default_rng(3)
+    data = model.model.createData()
+    for _ in range(5):
+        q = rng.uniform(panda.Q_MIN + 0.3, panda.Q_MAX - 0.3)
+        dq = rng.uniform(-0.5, 0.5, 7)
+        model.update(q, dq)
+        if model.damping_lambda2() > 0:
+            continue
+        a, ddq0 = rng.normal(size=6), rng.normal(size=7)
+        res = Resolver("position")
+        tau = np.zeros(7)
+        res.torque(model, a, ddq0, tau)
+        assert res.stacked
+        ddq = pin.aba(model.model, data, q, dq, tau)
+        np.testing.assert_allclose(model.jacobian() @ ddq + model.jdot_qdot(), a, atol=1e-8)
+        r = a - model.jdot_qdot()
+        h = hierarchical(model.jacobian(), model.mass_matrix_inverse(), r, ddq0, "position", model.damping)
+        np.testing.assert_allclose(ddq, h, atol=1e-7)
+        # the formula of 2.1.3: τ = Jᵀ(Λ a + μ + p) + Nᵀ(M q̈₀ + h)
+        ref = model.jacobian().T @ (model.task_inertia() @ a + model.task_coriolis() + model.task_gravity()) \
+            + model.torque_nullspace() @ (model.mass_matrix() @ ddq0 + model.nonlinear_effects())
+        np.testing.assert_allclose(tau, ref, atol=1e-8)
+        v = np.zeros(7)
+        res.velocity(model, a, ddq0, v)
+        np.testing.assert_allclose(model.jacobian() @ v, a, atol=1e-9)
+
+
+def test_position_priority_keeps_the_position_when_orientation_conflicts(model):
+    # the singular configuration of test_robot_model: the 6-D task needs damping
+    q = np.array([-0.952, 0.0, 0.94, -3.0718, -0.108, -0.0175, 2.8973])
+    model.update(q, np.zeros(7))
+    assert model.damping_lambda2() > 0
+    a = np.array([0.1, -0.2, 0.3, 2.0, -1.0, 0.5])
+    out = {}
+    for prio in ("position", "none"):
+        res = Resolver(prio)
+        tau = np.zeros(7)
+        res.torque(model, a, np.zeros(7), tau)
+        ddq = pin.aba(model.model, model.model.createData(), q, np.zeros(7), tau)
+        out[prio] = model.jacobian() @ ddq + model.jdot_qdot() - a
+    assert np.abs(out["position"][:3]).max() < 1e-6  # the primary task is met
+    assert np.abs(out["none"][:3]).max() > 1e3 * np.abs(out["position"][:3]).max()
+
+
+def test_mpc_table_gain_is_the_horizon_lqt_in_torques(model):
+    """The tabulated per-axis gain equals the thesis's H-step LQT with the 6-state, 7-torque
+    A, B of 3.2.1 solved directly (riccati_gains), terminal cost Q."""
+    dt, H, r = 1e-3, 20, 1e-9
+    rng = np.random.default_rng(5)
+    q = rng.uniform(panda.Q_MIN + 0.3, panda.Q_MAX - 0.3)
+    model.update(q, np.zeros(7))
+    JM = model.jacobian()[:3] @ model.mass_matrix_inverse()
+    A = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    B = np.vstack([0.5 * dt**2 * JM, dt * JM])
+    Q = np.diag([1.0] * 3 + [0.0] * 3)
+    g = riccati_gains(A, B, np.zeros((H + 1, 6)), np.repeat(Q[None], H + 1, 0),
+                      np.repeat(r * np.eye(7)[None], H, 0))
+    x0 = rng.normal(size=6) * 1e-3
+    v_direct = JM @ (g.K[0] @ (-x0))
+    X = model.mass_matrix_inverse() @ model.jacobian()[:3].T
+    s, V = np.linalg.eigh(X.T @ X)
+    table = HorizonGains(dt, False, H, r / np.median(s), terminal="q")
+    K = table.gains(r / s, np.zeros((3, 2)))
+    v_table = V @ (K[:, 0] * (V.T @ -x0[:3]) + K[:, 1] * (V.T @ -x0[3:]))
+    np.testing.assert_allclose(v_table, v_direct, rtol=1e-4, atol=1e-6 * np.abs(v_direct).max())
+
+
+def test_guard_saturates_then_stops_and_catches_nan():
+    g = safety.Guard(PANDA_LIMITS, TORQUE, 1e-3, 0.01, 0.1, saturation_time=0.005)
+    st = RobotState(q=np.array(panda.READY_Q))
+    cmd = Command(TORQUE)
+    for i in range(4):
+        cmd.tau[:] = 100.0
+        assert g.check(st, cmd) == safety.OK
+        assert np.all(np.abs(cmd.tau) <= panda.TAU_MAX)
+    cmd.tau[:] = 100.0
+    assert g.check(st, cmd) == safety.SATURATION
+    assert "joint" in g.reason("right", 1.0) and "N m" in g.reason("right", 1.0)
+    g2 = safety.Guard(PANDA_LIMITS, VELOCITY, 1e-3, 0.01, 0.1)
+    cmd2 = Command(VELOCITY)
+    cmd2.dq[3] = np.nan
+    assert g2.check(st, cmd2) == safety.NAN
+    assert g2.check(st, Command(VELOCITY), position_error=0.02) == safety.POSITION_ERROR
+    st.q[5] = panda.Q_MIN[5]
+    assert g2.check(st, Command(VELOCITY)) == safety.POSITION_LIMIT
