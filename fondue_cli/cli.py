@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "validate": ("fondue_cli.commands.validate", "validate", "Check task files and report every mistake."),
     "plan": ("fondue_cli.commands.plan", "plan", "Plan the optimal trajectory of a task."),
     "sensor": ("fondue_cli.sensors.cli", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
+    "log": ("fondue_cli.commands.log", "log", "Inspect, repair, view and plot the MCAP logs of runs and plans."),
+    "run": ("fondue_cli.commands.run", "run", "Track the plan on simulated Pandas (PyBullet)."),
 }
 
 

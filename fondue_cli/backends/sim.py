@@ -1,0 +1,321 @@
+"""The PyBullet backend: one or two simulated Pandas at 1 kHz, headless by default.
+
+Set up so that PyBullet and the controller's Pinocchio model are the same robot (see
+:mod:`fondue_cli.robot.panda` and ``tests/test_robot_model.py``): the PyBullet copy of the
+URDF loaded with ``URDF_USE_INERTIA_FROM_FILE``; the default joint motors off and every
+link and joint damping zeroed; the fingers held open by stiff position motors (the arm
+model has them locked; measured: one step then matches ABA of the locked model to 1e-9).
+
+* torque control: the command is applied as is (clipped to the Panda's torque limits);
+* velocity control (``ik``): PyBullet's own VELOCITY_CONTROL motor misses its target by
+  ~5e-4 rad/s in a step, so the simulator emulates the robot's joint velocity interface
+  with a servo on the *simulator's* exact model: ``τ = M (q̇_cmd − q̇)/dt + h``, clipped to
+  the torque limits (the velocity after the step is the command when nothing disturbs it);
+* the world: a table whose top is at the lowest arm base, under every arm (the bases stand
+  on it), and the task's objects with a shape as static collision bodies, centred on their
+  position. A contact with penetration between an arm and anything but the table under its
+  own base is a collision (:meth:`SimBackend.contact`);
+* ``model_error``: friction and torque noise on the joints
+  (:class:`~.model_error.JointDisturbance`; the controller's inertias are perturbed by the
+  run, :func:`~.model_error.perturb_inertias`);
+* pushes (:meth:`SimBackend.push`): an external force on the tool for a while.
+"""
+
+from __future__ import annotations
+
+import os
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from fondue_cli.errors import FondueError
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.robot import panda
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.tracking.reference import Discretization
+from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
+
+from .base import Contact
+from .model_error import JointDisturbance
+
+ARM_JOINTS = list(range(7))
+FINGER_JOINTS = [10, 11]
+TCP_LINK = 9
+FINGER = panda.FINGER_MAX
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """Where an arm stands: ``base_position`` (3,) m and ``base_orientation`` [w, x, y, z]."""
+
+    name: str
+    base_position: np.ndarray
+    base_orientation: np.ndarray
+    q0: np.ndarray | None = None  # initial configuration (default READY_Q)
+
+
+@dataclass
+class _Push:
+    arm: int
+    t0: float
+    t1: float
+    force: np.ndarray
+
+
+class _Arm:
+    def __init__(self, cid: int, spec: ArmSpec, level: float, seed: int) -> None:
+        self.spec = spec
+        self.name = spec.name
+        R = quat.to_matrix(spec.base_orientation)
+        self.model = PandaModel(base=(np.asarray(spec.base_position, float), R))  # the truth
+        self.body = pb.loadURDF(
+            str(panda.pybullet_urdf_path()), basePosition=list(map(float, spec.base_position)),
+            baseOrientation=list(map(float, quat.to_xyzw(spec.base_orientation))),
+            useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        body = self.body
+        n = pb.getNumJoints(body, physicsClientId=cid)
+        self.link_names = {-1: "panda_link0"}
+        for j in range(n):
+            self.link_names[j] = pb.getJointInfo(body, j, physicsClientId=cid)[12].decode()
+        pb.setJointMotorControlArray(body, ARM_JOINTS + FINGER_JOINTS, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * 9, physicsClientId=cid)
+        for link in range(-1, n):
+            pb.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                              physicsClientId=cid)
+        pb.setJointMotorControlArray(body, FINGER_JOINTS, pb.POSITION_CONTROL,
+                                     targetPositions=[FINGER, FINGER], forces=[100.0, 100.0],
+                                     physicsClientId=cid)
+        self.mode = TORQUE
+        self.tau = np.zeros(7)  # motor torque of the last step
+        self.dq_cmd = np.zeros(7)
+        self.disturbance = JointDisturbance(level, seed)
+        self.q = np.zeros(7)
+        self.dq = np.zeros(7)
+        self.tau_max = np.asarray(panda.TAU_MAX, float)
+
+
+class SimBackend:
+    """PyBullet world with the task's arms, a table and the scene objects.
+
+    Args:
+        arms: where each arm stands (:class:`ArmSpec`), in index order.
+        dt: simulation and control period (s).
+        objects: the task's :class:`~fondue_cli.task.model.SceneObject` (those with a shape
+            become collision bodies).
+        gui: open a PyBullet window (needs a display) and run at real time.
+        model_error: the simulator side of ``--model-error`` (friction, torque noise).
+        seed: for the noise.
+        table: put a table under the bases.
+    """
+
+    name = "sim"
+
+    def __init__(self, arms: list[ArmSpec], dt: float = 1e-3, objects=(), gui: bool = False,
+                 model_error: float = 0.0, seed: int = 0, table: bool = True) -> None:
+        if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise FondueError("--gui needs a display (DISPLAY is not set); run without --gui for "
+                              "a headless simulation", exit_code=2)
+        self.gui = gui
+        self.cid = pb.connect(pb.GUI if gui else pb.DIRECT)
+        if self.cid < 0:
+            raise FondueError("could not start PyBullet" + (" with a window" if gui else ""), exit_code=1)
+        cid = self.cid
+        if gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        pb.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
+        pb.setTimeStep(dt, physicsClientId=cid)
+        self.dt = float(dt)
+        self.discretization = Discretization(self.dt, semi_implicit=True)
+        self._t = 0.0
+        self._steps = 0
+        self.arms = [_Arm(cid, spec, model_error, seed + 17 * i) for i, spec in enumerate(arms)]
+        self.arm_names = tuple(a.name for a in self.arms)
+        self.body_names = {a.body: f"arm '{a.name}'" for a in self.arms}
+        self.table = None
+        if table:
+            self.table = self._add_table()
+        self.objects: dict[int, str] = {}
+        for obj in objects:
+            if obj.shape is not None:
+                self.objects[self._add_object(obj)] = obj.name
+        for a in self.arms:
+            q0 = a.spec.q0 if a.spec.q0 is not None else panda.READY_Q
+            self.reset(self.arms.index(a), q0)
+        self._pushes: list[_Push] = []
+        self._wall0 = _time.perf_counter()
+
+    # ------------------------------------------------------------------ world
+
+    def _add_table(self) -> int:
+        cid = self.cid
+        bases = np.array([a.spec.base_position for a in self.arms], float)
+        top = float(bases[:, 2].min())
+        lo, hi = bases[:, :2].min(0) - 1.2, bases[:, :2].max(0) + 1.2
+        half = [0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.025]
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        visual = -1
+        if self.gui:
+            visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[0.75, 0.6, 0.45, 1],
+                                          physicsClientId=cid)
+        centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), top - 0.025]
+        body = pb.createMultiBody(0.0, shape, visual, centre, physicsClientId=cid)
+        for a in self.arms:  # each base stands on the table
+            pb.setCollisionFilterPair(a.body, body, -1, -1, 0, physicsClientId=cid)
+        self.body_names[body] = "the table"
+        return body
+
+    def _add_object(self, obj) -> int:
+        cid = self.cid
+        s = obj.shape
+        kind = s["type"]
+        color = [0.3, 0.5, 0.8, 1.0]
+        if kind == "sphere":
+            args = dict(shapeType=pb.GEOM_SPHERE, radius=float(s["radius"]))
+        elif kind == "box":
+            args = dict(shapeType=pb.GEOM_BOX, halfExtents=[0.5 * float(x) for x in s["size"]])
+        elif kind == "cylinder":
+            args = dict(shapeType=pb.GEOM_CYLINDER, radius=float(s["radius"]))
+        else:
+            raise ValueError(f"unknown shape {kind!r}")
+        if kind == "cylinder":
+            shape = pb.createCollisionShape(height=float(s["height"]), physicsClientId=cid, **args)
+        else:
+            shape = pb.createCollisionShape(physicsClientId=cid, **args)
+        visual = -1
+        if self.gui:
+            vargs = dict(args)
+            if kind == "cylinder":
+                vargs["length"] = float(s["height"])
+            visual = pb.createVisualShape(rgbaColor=color, physicsClientId=cid, **vargs)
+        body = pb.createMultiBody(0.0, shape, visual, list(map(float, obj.position)),
+                                  list(map(float, quat.to_xyzw(obj.orientation))), physicsClientId=cid)
+        self.body_names[body] = f"object '{obj.name}'"
+        return body
+
+    # ------------------------------------------------------------------ protocol
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def reset(self, arm: int, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """Put arm ``arm`` at (q, q̇) (fingers open, at rest)."""
+        a = self.arms[arm]
+        dq = np.zeros(7) if dq is None else dq
+        for j in range(7):
+            pb.resetJointState(a.body, j, float(q[j]), float(dq[j]), physicsClientId=self.cid)
+        for j in FINGER_JOINTS:
+            pb.resetJointState(a.body, j, FINGER, 0.0, physicsClientId=self.cid)
+        a.q[:] = q
+        a.dq[:] = dq
+
+    def read(self, arm: int, state: RobotState) -> None:
+        a = self.arms[arm]
+        states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=self.cid)
+        for j in range(7):
+            s = states[j]
+            state.q[j] = s[0]
+            state.dq[j] = s[1]
+        state.tau[:] = a.tau
+        state.t = self._t
+
+    def write(self, arm: int, command: Command) -> None:
+        a = self.arms[arm]
+        a.mode = command.mode
+        if command.mode == TORQUE:
+            np.clip(command.tau, -a.tau_max, a.tau_max, out=a.tau)
+        else:
+            a.dq_cmd[:] = command.dq
+
+    def step(self) -> None:
+        cid = self.cid
+        for a in self.arms:
+            if a.mode == VELOCITY:
+                self._servo(a)
+            states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=cid) \
+                if a.disturbance.level > 0.0 else None
+            if states is not None:
+                for j in range(7):
+                    a.dq[j] = states[j][1]
+                applied = a.tau + a.disturbance.torque(a.dq)
+            else:
+                applied = a.tau
+            pb.setJointMotorControlArray(a.body, ARM_JOINTS, pb.TORQUE_CONTROL, forces=applied.tolist(),
+                                         physicsClientId=cid)
+        if self._pushes:
+            self._apply_pushes()
+        pb.stepSimulation(physicsClientId=cid)
+        self._steps += 1
+        self._t = self._steps * self.dt
+        if self.gui:
+            ahead = self._t - (_time.perf_counter() - self._wall0)
+            if ahead > 0.0:
+                _time.sleep(ahead)
+
+    def _servo(self, a: _Arm) -> None:
+        """The joint velocity interface: τ = M (q̇_cmd − q̇)/dt + h on the true model."""
+        states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=self.cid)
+        for j in range(7):
+            a.q[j] = states[j][0]
+            a.dq[j] = states[j][1]
+        m = a.model
+        m.update(a.q, a.dq)
+        acc = (a.dq_cmd - a.dq) / self.dt
+        np.matmul(m.mass_matrix(), acc, out=a.tau)
+        a.tau += m.nonlinear_effects()
+        np.clip(a.tau, -a.tau_max, a.tau_max, out=a.tau)
+
+    def contact(self) -> Contact | None:
+        cid = self.cid
+        for a in self.arms:
+            for c in pb.getContactPoints(bodyA=a.body, physicsClientId=cid):
+                if c[8] < 0.0:
+                    other = self.body_names.get(c[2], f"body {c[2]}")
+                    return Contact(self._t, a.name, a.link_names.get(c[3], str(c[3])), other,
+                                   tuple(float(x) for x in c[5]), float(-c[8]))
+        return None
+
+    def close(self) -> None:
+        if self.cid is not None and self.cid >= 0:
+            try:
+                pb.disconnect(physicsClientId=self.cid)
+            except pb.error:
+                pass
+            self.cid = -1
+
+    # ------------------------------------------------------------------ extras of the simulator
+
+    def push(self, arm: int, force: np.ndarray, t_start: float, duration: float) -> None:
+        """Apply ``force`` (3,) N, world frame, at the tool of arm ``arm`` during
+        [t_start, t_start + duration) (backend time)."""
+        self._pushes.append(_Push(arm, float(t_start), float(t_start + duration),
+                                  np.asarray(force, float)))
+
+    def _apply_pushes(self) -> None:
+        t = self._t
+        keep = []
+        for p in self._pushes:
+            if t >= p.t1:
+                continue
+            keep.append(p)
+            if t >= p.t0:
+                a = self.arms[p.arm]
+                where = pb.getLinkState(a.body, TCP_LINK, computeForwardKinematics=True,
+                                        physicsClientId=self.cid)[4]
+                pb.applyExternalForce(a.body, TCP_LINK, p.force.tolist(), where, pb.WORLD_FRAME,
+                                      physicsClientId=self.cid)
+        self._pushes = keep
+
+    def __enter__(self) -> "SimBackend":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # a forgotten close must not leak a PyBullet client
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,60 @@
+"""`fondue run TASK --backend sim`: plan, move to the start, track, report."""
+
+from __future__ import annotations
+
+import json
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small solves are 8-100x slower threaded
+
+import click  # noqa: E402
+
+from fondue_cli.errors import FondueError  # noqa: E402
+
+
+@click.command("run")
+@click.argument("task_file", metavar="TASK", type=click.Path(dir_okay=False))
+@click.option("--backend", type=click.Choice(["sim"]), default="sim", show_default=True,
+              help="Where the arms are: sim = PyBullet (the Franka backend comes later).")
+@click.option("--controller", type=click.Choice(["ik", "osc", "mpc"]), default=None,
+              help="Tracker (default: the task's tracking.controller): ik joint velocities, "
+              "osc operational-space torques, mpc LQT/MPC torques.")
+@click.option("--gui", is_flag=True, help="Open a PyBullet window (needs a display; real time).")
+@click.option("--model-error", type=click.FloatRange(0.0, 0.5), default=0.0, show_default=True,
+              help="Controller masses and inertias off by this fraction, plus joint friction and "
+              "torque noise in the simulator (0.1 = 10 %).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of --model-error.")
+@click.option("--log", "log_file", type=click.Path(dir_okay=False),
+              help="Write the run's samples (.npz today; MCAP when the log writer lands).")
+@click.option("--report", "report_file", type=click.Path(dir_okay=False),
+              help="Write the run report (JSON, see the run-report spec).")
+def run(task_file: str, backend: str, controller: str | None, gui: bool, model_error: float,
+        seed: int, log_file: str | None, report_file: str | None) -> None:
+    """Plan TASK and track it on simulated Pandas; print the tracking figures.
+
+    Exit code 4 when the run was stopped (a limit, the tracking-error bound, NaN, a
+    collision); the reason is printed and the arms are held still.
+    """
+    from fondue_cli.backends.sim import ArmSpec, SimBackend
+    from fondue_cli.run.loop import run_task
+    from fondue_cli.run.report import build_report, format_summary
+    from fondue_cli.task.load import load_task
+
+    if log_file and not log_file.endswith(".npz"):
+        raise FondueError(f"--log {log_file}: this version writes NumPy .npz logs; name the file "
+                          "*.npz (MCAP logs come with the log writer)", exit_code=2)
+    task = load_task(task_file)
+    specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
+    with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
+                    model_error=model_error, seed=seed) as sim:
+        result = run_task(task, sim, controller, model_error=model_error, seed=seed)
+    if log_file:
+        result.record.save_npz(log_file)
+    report = build_report(result, log_file)
+    click.echo(format_summary(report))
+    if report_file:
+        with open(report_file, "w") as f:
+            json.dump(report, f, indent=2)
+            f.write("\n")
+    if result.stopped:
+        raise FondueError(f"run stopped: {result.reason}", exit_code=4)

@@ -1,0 +1,121 @@
+"""The run's figures: the JSON report of ``../shared/spec/run-report.md`` and the terminal
+summary, both from the :class:`~.record.RunRecord` (one computation, two renderings).
+
+Errors are over the tracked motion only (phase "track"), from the joint state by forward
+kinematics of the robot model, against the plan at the same sample: ‖p_plan − p‖ and the
+geodesic angle of R_plan Rᵀ. ``peak_torque_fraction`` is max |τ|/τ_max over joints and all
+samples of the run, with τ the command in torque control and the torque the joint velocity
+servo applied in velocity control; ``peak_joint_velocity_fraction`` likewise with the
+command in velocity control and the measured q̇ in torque control. ``control_step_us``:
+the controller's computation per arm and cycle (tracker step, checks and saturation),
+over the tracked motion.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fondue_cli.robot import panda
+
+from .loop import RunResult
+from .record import TRACK
+
+
+def _stats(x: np.ndarray, keys: tuple[str, ...]) -> dict[str, float | None]:
+    if x.size == 0:
+        return {k: None for k in keys}
+    out: dict[str, float | None] = {}
+    for k in keys:
+        if k == "median":
+            out[k] = float(np.median(x))
+        elif k == "p95":
+            out[k] = float(np.percentile(x, 95))
+        elif k == "p99":
+            out[k] = float(np.percentile(x, 99))
+        elif k == "max":
+            out[k] = float(np.max(x))
+        elif k == "final":
+            out[k] = float(x[-1])
+    return out
+
+
+def arm_figures(result: RunResult) -> dict[str, dict[str, Any]]:
+    """Per arm: position / orientation error statistics and peak limit fractions."""
+    out = {}
+    tau_max, dq_max = np.asarray(panda.TAU_MAX), np.asarray(panda.DQ_MAX)
+    for name, rec in result.record.arms.items():
+        a = rec.arrays()
+        track = a["phase"] == TRACK
+        torque_mode = rec.mode == 0
+        tau = a["command"] if torque_mode else a["tau"]
+        vel = a["dq"] if torque_mode else a["command"]
+        out[name] = {
+            "position_error_m": _stats(a["position_error"][track], ("median", "p95", "max", "final")),
+            "orientation_error_rad": _stats(a["orientation_error"][track], ("median", "max", "final")),
+            "peak_torque_fraction": float(np.max(np.abs(tau) / tau_max)) if len(tau) else 0.0,
+            "peak_joint_velocity_fraction": float(np.max(np.abs(vel) / dq_max)) if len(vel) else 0.0,
+        }
+    return out
+
+
+def step_times(result: RunResult) -> np.ndarray:
+    """Controller time per arm and tracked cycle (s)."""
+    parts = [rec.arrays()["step_time"][rec.arrays()["phase"] == TRACK]
+             for rec in result.record.arms.values()]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def build_report(result: RunResult, log: str | None = None) -> dict[str, Any]:
+    """The run report, keys exactly as ``run-report.md`` fixes them (more may be added)."""
+    st = step_times(result) * 1e6
+    rtf = result.duration_s / result.wall_s if result.wall_s > 0 else None
+    return {
+        "fondue": 1,
+        "task": result.task.name,
+        "backend": result.backend,
+        "controller": result.controller,
+        "model_error": float(result.model_error),
+        "ok": bool(result.ok),
+        "stopped": bool(result.stopped),
+        "reason": result.reason,
+        "duration_s": float(result.duration_s),
+        "wall_s": float(result.wall_s),
+        "real_time_factor": None if rtf is None else float(rtf),
+        "control_step_us": _stats(st, ("median", "p99", "max")),
+        "arms": arm_figures(result),
+        "log": log,
+        "stop_kind": result.stop_kind,
+    }
+
+
+def format_summary(report: dict[str, Any]) -> str:
+    """The same figures for people."""
+    lines = [f"{report['task']}: {report['controller']} on {report['backend']}"
+             + (f", model error {report['model_error']:g}" if report["model_error"] else "")
+             + f" — {report['duration_s']:.3f} s tracked"]
+    for name, a in report["arms"].items():
+        pe, oe = a["position_error_m"], a["orientation_error_rad"]
+        if pe["median"] is None:
+            lines.append(f"  {name}: no tracked samples")
+            continue
+        lines.append(
+            f"  {name}: position error median {pe['median'] * 1e3:.4f} / p95 {pe['p95'] * 1e3:.4f} / "
+            f"max {pe['max'] * 1e3:.4f} mm, final {pe['final'] * 1e3:.4f} mm")
+        lines.append(
+            f"  {name}: orientation error median {oe['median']:.2e} / max {oe['max']:.2e} rad, "
+            f"final {oe['final']:.2e} rad")
+        lines.append(
+            f"  {name}: peak torque {a['peak_torque_fraction'] * 100:.0f} % and joint velocity "
+            f"{a['peak_joint_velocity_fraction'] * 100:.0f} % of the limits")
+    cs = report["control_step_us"]
+    if cs["median"] is not None:
+        rtf = report["real_time_factor"]
+        lines.append(f"  control step median {cs['median']:.0f} µs, p99 {cs['p99']:.0f} µs; "
+                     f"real-time factor {rtf:.1f}" if rtf else "")
+    if report["log"]:
+        lines.append(f"  log: {report['log']}")
+    if not report["ok"]:
+        lines.append(f"stopped: {report['reason']}")
+    return "\n".join(lines)
