@@ -12,10 +12,10 @@ arms:
   right:
     base: {position: [0.0, -0.35, 0.0]}
     start:
-      position: [0.45, -0.40, 0.25]
+      position: [0.45, -0.40, 0.40]
       orientation: {rpy_deg: [-90, 0, 0]}    # gripper horizontal, the bottle upright in it
     goal:
-      position: [0.45, -0.40, 0.25]
+      position: [0.45, -0.40, 0.40]
       orientation: {rpy_deg: [-90, 0, 0]}
 constraints:
   - type: via
@@ -23,7 +23,7 @@ constraints:
     arm: right
     at: 0.6
     relative_to: pot
-    position: [0.0, -0.12, 0.22]
+    position: [0.0, -0.12, 0.36]
     velocity: [0, 0, 0]
   - type: orientation_via
     name: bottle tilted by 100 degrees
@@ -33,4 +33,4 @@ constraints:
   - type: halfspace
     arm: right
     normal: [0, 0, 1]
-    offset: 0.15
+    offset: 0.25

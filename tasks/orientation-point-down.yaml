@@ -5,9 +5,9 @@
 # timing of a one-dimensional minimum-effort motion.
 fondue: 1
 name: orientation-point-down
-duration: 1.0
+duration: 2.0
 planner:
-  knot_dt: 0.01            # 100 steps
+  knot_dt: 0.02            # 100 steps (2 s: in 1 s the wrist would exceed its joint speed)
 arms:
   right:
     start:

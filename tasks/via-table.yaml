@@ -1,6 +1,6 @@
 # A via point and a table: pass over a mark on the table at 40 % (at_s also works), and
-# never go below 5 cm above the table top (z = 0.02 m) — at every 1 ms sample, not only at
-# the knots.
+# never go below 7 cm above the table top (z = 0, the height of the arm's base) — at every
+# 1 ms sample, not only at the knots.
 fondue: 1
 name: via-table
 duration: 3.0
@@ -18,5 +18,5 @@ constraints:
   - type: halfspace
     arm: right
     normal: [0, 0, 1]
-    offset: 0.07             # table top 0.02 m + 5 cm
+    offset: 0.07             # 7 cm above the table top
     during: [0.0, 1.0]

@@ -119,8 +119,8 @@ def test_meet_offset_and_velocity_match(plans):
 def test_speed_limit_binds_and_holds(plans):
     plan = plans["speed-limit"]
     v = plan.arms["right"].samples.velocity
-    assert np.abs(v).max() <= 0.25 + 1e-9
-    assert np.abs(v).max() >= 0.25 - 1e-6  # active: without it the plan would be faster
+    assert np.abs(v).max() <= 0.10 + 1e-9
+    assert np.abs(v).max() >= 0.10 - 1e-6  # active: without it the plan would be faster
     p = plan.arms["right"].samples.position
     assert p[:, 0].min() >= 0.2 - 1e-9 and p[:, 1].max() <= 0.7 + 1e-9
 

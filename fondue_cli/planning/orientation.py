@@ -155,7 +155,7 @@ def plan_sqp(p: OrientationProblem, q_init: np.ndarray | None = None) -> ArmOrie
     import time
 
     t0 = time.perf_counter()
-    q = np.tile(p.q_start, (p.K, 1)) if q_init is None else np.array(q_init, float)
+    q = initial_guess(p) if q_init is None else np.array(q_init, float)
     system = _LinearisedSystem(p)
     for step in range(1, MAX_STEPS + 1):
         d, w, a = system.solve(q)
@@ -168,6 +168,31 @@ def plan_sqp(p: OrientationProblem, q_init: np.ndarray | None = None) -> ArmOrie
     q = quat.make_continuous(q)
     w_k, a_k = _knot_rates(p, w, a)
     return ArmOrientation(p.order, p.h, q, w_k, a_k, step, time.perf_counter() - t0)
+
+
+def initial_guess(p: OrientationProblem) -> np.ndarray:
+    """Piecewise geodesics start -> vias -> goal, each the short way from the one before.
+
+    The SQP converges to the optimum near its start; starting from this path, every target's
+    correction is a small rotation, so the plan turns through the vias the way they are
+    given instead of taking a target the long way round (a goal 180 degrees from the start
+    and 90 from a via is reached through the via, not back past the start).
+    """
+    from fondue_cli.geometry import sphere
+
+    points = [(0, p.q_start)] + list(p.vias) + [(p.K - 1, p.q_goal)]
+    q = np.empty((p.K, 4))
+    prev = np.asarray(p.q_start, float)
+    for (ka, _), (kb, qb) in zip(points[:-1], points[1:]):
+        qa = prev
+        qb = quat.hemisphere_align(qa, qb)
+        u = sphere.log(qa, qb)
+        n = max(kb - ka, 1)
+        for k in range(ka, kb + 1):
+            f = (k - ka) / n
+            q[k] = sphere.exp(qa, (3 * f * f - 2 * f ** 3) * u)
+        prev = qb
+    return q
 
 
 def _knot_rates(p: OrientationProblem, w: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
