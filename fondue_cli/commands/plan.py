@@ -9,7 +9,7 @@ from fondue_cli.errors import Diagnostic, FondueError
 
 @click.command("plan")
 @click.argument("task_file", metavar="TASK", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the plan file (JSON).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the plan file (JSON), or an MCAP log of the plan if it ends in .mcap.")
 @click.option("--knots", is_flag=True, help="Write the plan at knot resolution instead of every dt.")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), help="Draw the plan into a PNG.")
 @click.option("--qp-form", type=click.Choice(["sparse", "condensed"]), default="sparse",
@@ -28,7 +28,13 @@ def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None,
     task = load_task(task_file)
     result = plan_task(task, form=qp_form, orientation=orientation_method)
     click.echo(plan_summary(result))
-    if output:
+    if output and output.endswith(".mcap"):
+        from fondue_cli.logs.plan_log import write_plan_log
+
+        n = write_plan_log(result, output, knots=knots)
+        click.echo(f"  wrote {output} (MCAP log: the plan's poses at {n} instants per arm; "
+                   f"fondue log view {output})")
+    elif output:
         from fondue_cli.output.planfile import write_plan
 
         write_plan(result, output, knots=knots)

@@ -1,0 +1,212 @@
+"""The log writer in its own process, so that logging costs the control loop almost nothing.
+
+:class:`BackgroundLogWriter` has the methods of :class:`~fondue_cli.logs.writer.RunLogWriter`;
+each call is put on an in-memory queue (O(1), no pickling in the caller's thread) and a
+feeder thread sends it, pickled, through a pipe to a writer process
+(``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd compression thus happen on another
+core and never hold the control loop's GIL.
+
+* The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
+* If the run's process dies without closing the log (SIGKILL, a crash), the writer
+  process sees its pipe close, writes everything it received, ends the log with
+  ``ended: aborted`` and leaves it under the partial name: a valid MCAP that says the run
+  did not finish. Killing both processes (a power cut, ``kill -9`` of the process group)
+  leaves a truncated log that loses at most the last second.
+* :meth:`BackgroundLogWriter.close` waits for the writer to drain and returns the path;
+  an error in the writer process is raised there as a :class:`FondueError`.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import queue
+import signal
+import struct
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+from fondue_cli.errors import FondueError
+
+_STOP = None
+_READY = b"R"
+
+
+class BackgroundLogWriter:
+    """A :class:`RunLogWriter` in a child process; same constructor arguments and methods."""
+
+    def __init__(self, path: str | os.PathLike, task, plan=None, **kwargs):
+        from fondue_cli.logs.meta import command_line
+        from fondue_cli.logs.writer import partial_path
+
+        kwargs.setdefault("command_line", command_line())
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        # A program of its own (not multiprocessing): no re-import of the caller's __main__.
+        self._proc = subprocess.Popen([sys.executable, "-m", "fondue_cli.logs.background"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: str | None = None
+        # Open synchronously: the log exists (with the run's inputs) before the run moves, and
+        # a bad path fails here. Takes the writer's start-up time (~0.5 s), before any motion.
+        try:
+            _send(self._proc.stdin, ("open", (str(path), task, plan), kwargs))
+        except OSError:
+            pass
+        first = self._proc.stdout.read(1)
+        if first != _READY:
+            self._proc.stdin.close()
+            out = first + self._proc.stdout.read()
+            self._proc.wait()
+            why = pickle.loads(out)[1] if out else f"it exited with {self._proc.returncode}"
+            raise FondueError(f"the log {self.path} could not be opened: {why}", exit_code=1)
+        self._feeder = threading.Thread(target=self._feed, name="fondue-log-feeder", daemon=True)
+        self._feeder.start()
+        self._closed = False
+
+    @property
+    def pid(self) -> int:
+        """The writer process's id."""
+        return self._proc.pid
+
+    def _feed(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                try:
+                    self._proc.stdin.close()
+                except OSError:
+                    pass
+                return
+            try:
+                _send(self._proc.stdin, item)
+            except (OSError, ValueError, pickle.PicklingError) as err:  # the writer died
+                self._error = self._error or f"the log writer process stopped: {err}"
+
+    def _call(self, name: str, *args, **kwargs) -> None:
+        if self._closed:
+            raise RuntimeError("the log is closed")
+        self._queue.put((name, args, kwargs))
+
+    # The RunLogWriter API, forwarded.
+    def write_samples(self, chunk) -> None:
+        self._call("write_samples", chunk)
+
+    def write_plan(self, plan, t: float, step: str | None = None) -> None:
+        self._call("write_plan", plan, t, step)
+
+    def write_targets(self, t, targets) -> None:
+        self._call("write_targets", t, targets)
+
+    def write_temperatures(self, sensor: str, t, celsius, variance=None) -> None:
+        self._call("write_temperatures", sensor, t, celsius, variance)
+
+    def event(self, t: float, kind: str, message: str = "", *, level: str = "info", step: str | None = None) -> None:
+        self._call("event", t, kind, message, level=level, step=step)
+
+    def step_started(self, t: float, name: str) -> None:
+        self._call("step_started", t, name)
+
+    def step_finished(self, t: float, name: str, ok: bool = True, reason: str | None = None) -> None:
+        self._call("step_finished", t, name, ok, reason)
+
+    def flush(self) -> None:
+        self._call("flush")
+
+    def close(self, report: dict | None = None, *, ended: str = "closed", rename: bool = True,
+              timeout: float = 600.0) -> Path:
+        """Send the close, wait for the writer to drain and finish; -> the log's path."""
+        if self._closed:
+            return self.path
+        self._queue.put(("close", (), {"report": report, "ended": ended, "rename": rename}))
+        self._closed = True
+        self._queue.put(_STOP)
+        self._feeder.join(timeout)
+        result = None
+        try:
+            out = self._proc.stdout.read()
+            self._proc.wait(timeout)
+            result = pickle.loads(out) if out else None
+        except subprocess.TimeoutExpired:  # pragma: no cover - a writer stuck for 10 minutes
+            self._proc.kill()
+            self._proc.wait()
+        except (pickle.UnpicklingError, EOFError):
+            result = None
+        if result is None or result[0] != "ok":
+            why = result[1] if result else (self._error or f"the log writer exited with {self._proc.returncode}")
+            raise FondueError(f"the log {self.path} could not be written: {why}", exit_code=1)
+        return Path(result[1])
+
+    def __enter__(self) -> "BackgroundLogWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if not self._closed:
+            if exc is not None:
+                self.event(0.0, "error", f"{type(exc).__name__}: {exc}", level="error")
+            self.close()
+
+
+def _send(stream, item) -> None:
+    data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(struct.pack("<Q", len(data)) + data)
+
+
+def _recv(stream):
+    """The next call, or None at the end of the pipe (a cut-off message counts as the end)."""
+    head = stream.read(8)
+    if len(head) < 8:
+        return None
+    (n,) = struct.unpack("<Q", head)
+    data = stream.read(n)
+    if len(data) < n:
+        return None
+    return pickle.loads(data)
+
+
+def _serve(inp, out) -> int:
+    """The writer process: apply every call to a RunLogWriter until close or the pipe's end."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from fondue_cli.logs.writer import RunLogWriter
+
+    writer = None
+    result = ("error", "no log was opened")
+    try:
+        while True:
+            item = _recv(inp)
+            if item is None:  # the run's process is gone without closing the log
+                if writer is not None:
+                    path = writer.close(ended="aborted: the run's process stopped without closing the log "
+                                              "(killed or crashed)", rename=False)
+                    result = ("ok", str(path))
+                break
+            name, args, kw = item
+            if name == "open":
+                writer = RunLogWriter(*args, **kw)
+                out.write(_READY)
+                out.flush()
+            elif name == "close":
+                result = ("ok", str(writer.close(**kw)))
+                break
+            else:
+                getattr(writer, name)(*args, **kw)
+    except Exception as err:  # report to the parent, which raises it at close
+        result = ("error", f"{type(err).__name__}: {err}")
+        if writer is not None:
+            try:
+                writer.close(ended=f"aborted: {type(err).__name__}: {err}", rename=False)
+            except Exception:
+                pass
+    try:
+        out.write(pickle.dumps(result))
+        out.flush()
+    except OSError:
+        pass
+    return 0 if result[0] == "ok" else 1
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    sys.exit(_serve(sys.stdin.buffer, sys.stdout.buffer))

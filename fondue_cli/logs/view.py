@@ -1,0 +1,148 @@
+"""``fondue log view LOG [--rrd OUT]``: the log in Rerun with a ready layout.
+
+Rerun's own MCAP loader (in the SDK) reads the log — transforms, poses, joint states,
+tracking errors, temperatures, events — and this module adds what a person needs beside
+it, on the same ``message_log_time`` timeline:
+
+* ``/fondue/ARM/planned_path`` and ``/fondue/ARM/measured_path``: LineStrips3D in ``world``;
+* ``/fondue/scene/NAME``: the scene objects (Boxes3D, Ellipsoids3D, Cylinders3D) in ``world``;
+* ``/fondue/ARM/torque_fraction``: τ_i / τ_max,i per joint with the ±1 limits as series;
+
+and a blueprint: the 3-D scene on the left; tracking error, torques against limits and
+temperature plots on the right, the event log below. ``--rrd`` writes all of it to a file
+without a viewer (headless, CI). A truncated log is first repaired into a temporary file
+(:func:`fondue_cli.logs.repair.repair`), so what could be recovered is shown.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs import channels as ch
+from fondue_cli.robot import panda
+
+TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every message on
+ARM_COLORS = ((255, 140, 0), (148, 103, 189), (23, 190, 207), (140, 86, 75))
+
+
+def blueprint(arms: list[str], sensors: list[str]):
+    """The layout: 3-D scene | tracking error / torques vs limits / temperature; events."""
+    import rerun.blueprint as rrb
+
+    error = [f"/arms/{a}/tracking_error/position" for a in arms]
+    torque = [f"/fondue/{a}/torque_fraction" for a in arms] + ["/fondue/torque_limit"]
+    temperature = [f"/sensors/{s}/temperature" for s in sensors] or ["/sensors/**"]
+    scene = ["/tf/**", "/tf_static/**", "/fondue/scene/**"]
+    for a in arms:
+        scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path"]
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial3DView(name="scene (world frame)", origin="/", contents=scene),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(name="tracking error (m, rad)", origin="/", contents=error),
+                    rrb.TimeSeriesView(name="joint torques / limits", origin="/", contents=torque),
+                    rrb.TimeSeriesView(name="temperature (°C)", origin="/", contents=temperature),
+                ),
+                column_shares=[3, 2],
+            ),
+            rrb.TextLogView(name="events", origin="/events"),
+            row_shares=[4, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: bool = False) -> dict:
+    """Load ``log`` into a Rerun recording; write it to ``rrd`` or spawn the viewer.
+
+    Returns what was added (arms, sensors, points per path) for the command to print.
+    """
+    import rerun as rr
+
+    from fondue_cli.logs.info import check_file, read_info
+    from fondue_cli.logs.load import load_log
+
+    src = check_file(log)
+    info = read_info(src)
+    tmpdir = None
+    try:
+        if info.truncated:
+            from fondue_cli.logs.repair import repair
+
+            tmpdir = tempfile.mkdtemp(prefix="fondue-view-")
+            fixed = Path(tmpdir) / (src.stem + ".repaired.mcap")
+            repair(src, fixed)
+            src_for_rerun = fixed
+        else:
+            src_for_rerun = src
+        data = load_log(src_for_rerun, pose_every=10)
+        arms = list(data.arms)
+        sensors = list(data.temperatures)
+        bp = blueprint(arms, sensors)
+        rec = rr.RecordingStream("fondue", recording_id=f"fondue-{src.stem}")
+        if rrd is not None:
+            rec.save(str(rrd), default_blueprint=bp)
+        elif spawn:
+            rec.spawn(default_blueprint=bp)
+        rec.log_file_from_path(str(src_for_rerun))
+        added = _extras(rec, data)
+        rec.flush(timeout_sec=120.0)
+        if rrd is not None:
+            rec.disconnect()
+        return {"arms": arms, "sensors": sensors, "truncated": info.truncated, **added}
+    finally:
+        if tmpdir is not None:
+            import shutil
+
+            shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _extras(rec, data) -> dict:
+    import rerun as rr
+
+    world = rr.CoordinateFrame(ch.WORLD)
+    out = {"planned_points": 0, "measured_points": 0}
+    for i, (name, a) in enumerate(data.arms.items()):
+        color = ARM_COLORS[i % len(ARM_COLORS)]
+        if a.plan:
+            rec.log(f"/fondue/{name}/planned_path", rr.LineStrips3D([p for p in a.plan], colors=[color],
+                                                                   radii=[0.002]), world, static=True)
+            out["planned_points"] += sum(len(p) for p in a.plan)
+        if len(a.position):
+            rec.log(f"/fondue/{name}/measured_path", rr.LineStrips3D([a.position], colors=[(60, 60, 60)],
+                                                                    radii=[0.0015]), world, static=True)
+            out["measured_points"] += len(a.position)
+        if len(a.t):
+            ns = (data.start_ns + np.round(a.t * 1e9)).astype("datetime64[ns]")
+            frac = a.tau / np.asarray(panda.TAU_MAX)
+            rec.log(f"/fondue/{name}/torque_fraction",
+                    rr.SeriesLines(names=[f"{name} joint {j + 1}" for j in range(frac.shape[1])]), static=True)
+            rec.send_columns(f"/fondue/{name}/torque_fraction", indexes=[rr.TimeColumn(TIMELINE, timestamp=ns)],
+                             columns=rr.Scalars.columns(scalars=frac))
+            ends = ns[[0, -1]]
+            rec.log("/fondue/torque_limit", rr.SeriesLines(names=["+limit", "-limit"], colors=[(0, 0, 0)] * 2),
+                    static=True)
+            rec.send_columns("/fondue/torque_limit", indexes=[rr.TimeColumn(TIMELINE, timestamp=ends)],
+                             columns=rr.Scalars.columns(scalars=np.array([[1.0, -1.0], [1.0, -1.0]])))
+    for o in data.objects:
+        path = f"/fondue/scene/{o['name']}"
+        q = rr.Quaternion(xyzw=quat.to_xyzw(o["orientation"]))
+        s = o["size"]
+        if o["kind"] == "box":
+            arch = rr.Boxes3D(centers=[o["position"]], sizes=[s], quaternions=[q], colors=[(150, 150, 165)],
+                              labels=[o["name"]])
+        elif o["kind"] == "cylinder":
+            arch = rr.Cylinders3D(centers=[o["position"]], lengths=[s[2]], radii=[s[0] / 2], quaternions=[q],
+                                  colors=[(150, 150, 165)], labels=[o["name"]])
+        else:
+            arch = rr.Ellipsoids3D(centers=[o["position"]], half_sizes=[s / 2], quaternions=[q],
+                                   colors=[(150, 150, 165)], labels=[o["name"]])
+        rec.log(path, arch, world, static=True)
+    out["objects"] = len(data.objects)
+    return out
