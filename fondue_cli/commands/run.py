@@ -25,11 +25,14 @@ from fondue_cli.errors import FondueError  # noqa: E402
               "torque noise in the simulator (0.1 = 10 %).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of --model-error.")
 @click.option("--log", "log_file", type=click.Path(dir_okay=False),
-              help="Write the run's samples (.npz today; MCAP when the log writer lands).")
+              help="Write the run's MCAP log (open it with `fondue log view`); a name ending in "
+              ".npz writes the raw samples as NumPy arrays instead.")
+@click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
+              help="Draw the run (paths, tracking errors, torques) into a PNG.")
 @click.option("--report", "report_file", type=click.Path(dir_okay=False),
               help="Write the run report (JSON, see the run-report spec).")
 def run(task_file: str, backend: str, controller: str | None, gui: bool, model_error: float,
-        seed: int, log_file: str | None, report_file: str | None) -> None:
+        seed: int, log_file: str | None, plot_file: str | None, report_file: str | None) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
 
     Exit code 4 when the run was stopped (a limit, the tracking-error bound, NaN, a
@@ -40,17 +43,28 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
     from fondue_cli.run.report import build_report, format_summary
     from fondue_cli.task.load import load_task
 
-    if log_file and not log_file.endswith(".npz"):
-        raise FondueError(f"--log {log_file}: this version writes NumPy .npz logs; name the file "
-                          "*.npz (MCAP logs come with the log writer)", exit_code=2)
+    if log_file and not log_file.endswith((".mcap", ".npz")):
+        raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
     task = load_task(task_file)
+    sink = None
+    if log_file and log_file.endswith(".mcap"):
+        from fondue_cli.logs.run_sink import McapSink
+
+        sink = McapSink(log_file, task, info={"backend": backend, "controller": controller,
+                                               "model_error": model_error})
     specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
-        result = run_task(task, sim, controller, model_error=model_error, seed=seed)
-    if log_file:
+        result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)
+    if log_file and log_file.endswith(".npz"):
         result.record.save_npz(log_file)
     report = build_report(result, log_file)
+    if sink is not None:
+        sink.finish(report)
+    if plot_file:
+        from fondue_cli.logs.plot import plot_result
+
+        plot_result(result, plot_file)
     click.echo(format_summary(report))
     if report_file:
         with open(report_file, "w") as f:

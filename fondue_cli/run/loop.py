@@ -77,6 +77,8 @@ def run_task(task: tm.Task, backend, controller: str | None = None, *, model_err
         poses[name] = models[name].tool_pose(states[i].q)
     task = with_current_starts(task, poses)
     plan = plan_task(task)
+    if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first
+        sink.begin(plan)
     return run_plan(plan, backend, controller, models=models, model_error=model_error, sink=sink, **kw)
 
 
