@@ -18,7 +18,7 @@ steps:
   # -- 1. wine ---------------------------------------------------------------------------
   - name: reach the bottle
     move:
-      duration: 3.0
+      duration: 5.0
       arms:
         right:
           goal: {relative_to: wine_bottle.grasp, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}

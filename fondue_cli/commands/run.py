@@ -31,13 +31,29 @@ from fondue_cli.errors import FondueError  # noqa: E402
               help="Draw the run (paths, tracking errors, torques) into a PNG.")
 @click.option("--report", "report_file", type=click.Path(dir_okay=False),
               help="Write the run report (JSON, see the run-report spec).")
+@click.option("--from-step", type=int, default=0, show_default=True,
+              help="Recipes: start at this step (with --resume, from a failed run's saved state).")
+@click.option("--resume", type=click.Path(dir_okay=False, exists=True),
+              help="Recipes: the state a failed run saved (RECIPE.resume.json).")
 def run(task_file: str, backend: str, controller: str | None, gui: bool, model_error: float,
-        seed: int, log_file: str | None, plot_file: str | None, report_file: str | None) -> None:
+        seed: int, log_file: str | None, plot_file: str | None, report_file: str | None,
+        from_step: int, resume: str | None) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
+
+    TASK may be a recipe (tasks/fondue.yaml): its steps run one after the other, waits
+    fast-forward the simulated clock, and the report lists every step.
 
     Exit code 4 when the run was stopped (a limit, the tracking-error bound, NaN, a
     collision); the reason is printed and the arms are held still.
     """
+    from fondue_cli.task.recipe import is_recipe
+
+    if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
+        from fondue_cli.commands.run_recipe import run_recipe
+
+        return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
+                          log_file=log_file, plot_file=plot_file, report_file=report_file,
+                          from_step=from_step, resume=resume)
     from fondue_cli.backends.sim import ArmSpec, SimBackend
     from fondue_cli.run.loop import run_task
     from fondue_cli.run.report import build_report, format_summary

@@ -52,6 +52,7 @@ class ObjectSpec:
     frames: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (position, [w,x,y,z]) in the object frame
     contents: dict[str, ex.Expression]  # e.g. wine_ml -> 70 * persons
     mark: Mark | None = None
+    parts: tuple = ()  # extra shapes (shape, position (3,), [w,x,y,z]) in the object frame
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                     om.key_mark(name), "use letters, digits and _")
             continue
         item = r.mapping(om.get(name), what, required=("position",),
-                         optional=("orientation", "shape", "mass", "frames", "contents"))
+                         optional=("orientation", "shape", "mass", "frames", "contents", "parts"))
         if item is None:
             continue
         p = r.vector(item.get("position"), f"{what}.position", unit="m")
@@ -227,8 +228,24 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                 e = _expression(r, cm.get(cname), f"{what}.contents.{cname}")
                 if e is not None:
                     contents[cname] = e
+        parts = []
+        if "parts" in item:
+            seq = r.sequence(item.get("parts"), f"{what}.parts")
+            if seq is not None and shape is None:
+                r.error(f"{what}.parts needs a main `shape` too", item.get("parts"))
+            for i, part in enumerate(seq or []):
+                pw = f"{what}.parts[{i}]"
+                pm = r.mapping(part, pw, required=("shape", "position"), optional=("orientation",))
+                if pm is None:
+                    continue
+                ps = read_shape(r, pm.get("shape"), f"{name}.parts[{i}]")
+                pp = r.vector(pm.get("position"), f"{pw}.position", unit="m")
+                pq = read_orientation(r, pm.get("orientation"), f"{pw}.orientation") \
+                    if "orientation" in pm else np.array([1.0, 0, 0, 0])
+                if ps is not None and pp is not None and pq is not None:
+                    parts.append((ps, pp, pq))
         if p is not None and q is not None and mass is not None and ("shape" not in item or shape):
-            out[name] = ObjectSpec(name, p, q, shape, mass, frames, contents, item.mark)
+            out[name] = ObjectSpec(name, p, q, shape, mass, frames, contents, item.mark, tuple(parts))
     return out
 
 

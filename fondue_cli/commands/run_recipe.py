@@ -1,0 +1,94 @@
+"""`fondue run RECIPE --backend sim`: the recipe's state machine in the simulated kitchen."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from fondue_cli.errors import FondueError
+
+
+def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
+               log_file: str | None, plot_file: str | None, report_file: str | None,
+               from_step: int, resume: str | None) -> None:
+    """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
+    from fondue_cli.recipe.log import RecipeLog
+    from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
+    from fondue_cli.recipe.runner import RecipeRunner, _placeholder_task
+    from fondue_cli.recipe.world import RecipeWorld, restore, snapshot
+    from fondue_cli.task.recipe import load_recipe
+    from fondue_cli.task.scene import world_objects
+
+    recipe = load_recipe(path)
+    if not 0 <= from_step < len(recipe.steps):
+        raise FondueError(f"--from-step {from_step}: the recipe has steps 0 to {len(recipe.steps) - 1}",
+                          exit_code=2)
+    for sname, s in recipe.scene.sensors.items():
+        if s.port is not None:
+            raise FondueError(f"sensor '{sname}' reads the serial probe {s.port}; the simulated kitchen "
+                              "needs `model: POT` for it (see docs/recipe-format.md)", exit_code=2)
+    if log_file and not log_file.endswith(".mcap"):
+        raise FondueError(f"--log {log_file}: a recipe's log is an MCAP file: name it *.mcap", exit_code=2)
+    tty = sys.stdout.isatty()
+    last_bar = [-1]
+
+    def progress(kind: str, message: str, fraction: float | None) -> None:
+        if kind == "wait":
+            pct = int(100 * (fraction or 0.0))
+            temp = world.quantities().get("pot_temperature")
+            line = f"    waiting: {message} [{'#' * (pct // 5):<20}] {pct:3d} %" + \
+                (f", pot {temp:.1f} °C" if temp is not None else "")
+            if tty:
+                click.echo("\r" + line, nl=False)
+            elif pct // 25 != last_bar[0]:
+                last_bar[0] = pct // 25
+                click.echo(line)
+            return
+        if tty and last_bar[0] != -2:
+            click.echo("")
+        last_bar[0] = -1
+        if kind == "start":
+            click.echo(f"[{world.time:8.1f} s] {message}")
+        elif kind == "fail":
+            click.echo(f"             failed: {message}")
+
+    with RecipeWorld(recipe.scene, recipe.env(), dt=0.001, gui=gui, model_error=model_error, seed=seed) as world:
+        if resume:
+            try:
+                restore(world, json.loads(Path(resume).read_text()))
+            except (OSError, ValueError, KeyError) as err:
+                raise FondueError(f"--resume {resume}: cannot read the saved state ({err})", exit_code=2)
+        log = None
+        if log_file:
+            task = _placeholder_task(recipe)
+            import dataclasses
+
+            task = dataclasses.replace(task, objects=world_objects(recipe.scene), text=recipe.text, file=recipe.file)
+            log = RecipeLog(log_file, recipe, task, info={"backend": "sim", "controller": controller,
+                                                          "model_error": model_error, "recipe": recipe.name})
+        runner = RecipeRunner(recipe, world, controller, model_error, seed, progress=progress, log=log)
+        result = runner.run(from_step)
+        ctrl = controller or "osc"
+        report = build_recipe_report(result, world, ctrl, "sim", model_error, log_file)
+        if log is not None:
+            report["log"] = str(log.close(report))
+        state_file = None
+        if not result.ok:
+            state_file = Path(f"{recipe.name}.resume.json")
+            state_file.write_text(json.dumps(snapshot(world)))
+    click.echo(format_recipe_summary(report))
+    if plot_file:
+        from fondue_cli.recipe.plot import plot_recipe
+
+        plot_recipe(result, report, plot_file)
+        click.echo(f"  wrote {plot_file}")
+    if report_file:
+        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")
+    if not result.ok:
+        failed = next((s for s in reversed(result.steps) if not s.ok), None)
+        idx = next((i for i, s in enumerate(recipe.steps) if failed and s.path == failed.path.split(".")[0]), 0)
+        raise FondueError(f"recipe stopped: {result.reason}\n    the arms were held still; to go on from "
+                          f"there: fondue run {path} --from-step {idx} --resume {state_file}", exit_code=4)

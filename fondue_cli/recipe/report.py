@@ -1,0 +1,114 @@
+"""The run report of a recipe (shared/spec/run-report.md, with ``steps``) and its summary."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fondue_cli.recipe.runner import RecipeResult
+from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.robot import panda
+from fondue_cli.run.record import TRACK
+from fondue_cli.run.report import _stats
+
+
+def _arm_figures(result: RecipeResult) -> dict[str, dict[str, Any]]:
+    """Per arm over every motion step: errors on the tracked samples, peaks on all samples."""
+    tau_max, dq_max = np.asarray(panda.TAU_MAX), np.asarray(panda.DQ_MAX)
+    acc: dict[str, dict[str, list]] = {}
+    for step in result.steps:
+        if step.run is None:
+            continue
+        for name, rec in step.run.record.arms.items():
+            a = rec.arrays()
+            track = a["phase"] == TRACK
+            torque_mode = rec.mode == 0
+            d = acc.setdefault(name, {"pe": [], "oe": [], "tau": 0.0, "dq": 0.0})
+            d["pe"].append(a["position_error"][track])
+            d["oe"].append(a["orientation_error"][track])
+            tau = a["command"] if torque_mode else a["tau"]
+            vel = a["dq"] if torque_mode else a["command"]
+            if len(tau):
+                d["tau"] = max(d["tau"], float(np.max(np.abs(tau) / tau_max)))
+                d["dq"] = max(d["dq"], float(np.max(np.abs(vel) / dq_max)))
+    out = {}
+    for name, d in acc.items():
+        pe = np.concatenate(d["pe"]) if d["pe"] else np.zeros(0)
+        oe = np.concatenate(d["oe"]) if d["oe"] else np.zeros(0)
+        out[name] = {
+            "position_error_m": _stats(pe, ("median", "p95", "max", "final")),
+            "orientation_error_rad": _stats(oe, ("median", "max", "final")),
+            "peak_torque_fraction": d["tau"],
+            "peak_joint_velocity_fraction": d["dq"],
+        }
+    return out
+
+
+def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: str, backend: str = "sim",
+                        model_error: float = 0.0, log: str | None = None) -> dict[str, Any]:
+    times = []
+    tracked = 0.0
+    wall = 0.0
+    for step in result.steps:
+        if step.run is not None:
+            for rec in step.run.record.arms.values():
+                a = rec.arrays()
+                times.append(a["step_time"][a["phase"] == TRACK])
+            tracked += step.run.duration_s
+            wall += step.run.wall_s
+    st = np.concatenate(times) * 1e6 if times else np.zeros(0)
+    temps = {name: {"final_c": pot.temperature, "max_c": world.state.max_temperature[name]}
+             for name, pot in world.state.pots.items()}
+    return {
+        "fondue": 1,
+        "task": result.recipe.name,
+        "backend": backend,
+        "controller": controller,
+        "model_error": float(model_error),
+        "ok": bool(result.ok),
+        "stopped": bool(result.stopped),
+        "reason": result.reason,
+        "duration_s": float(result.sim_s),
+        "wall_s": float(result.wall_s),
+        "real_time_factor": float(result.sim_s / result.wall_s) if result.wall_s > 0 else None,
+        "control_step_us": _stats(st, ("median", "p99", "max")),
+        "arms": _arm_figures(result),
+        "log": log,
+        "steps": [{"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
+                   "reason": s.reason, "attempts": s.attempts} for s in result.steps],
+        "tracked_motion_s": tracked,
+        "tracked_real_time_factor": tracked / wall if wall > 0 else None,
+        "temperatures": temps,
+        "contents": {n: c for n, c in world.state.contents.items() if c},
+        "spilled": dict(world.state.spilled),
+    }
+
+
+def format_recipe_summary(report: dict[str, Any]) -> str:
+    lines = [f"recipe '{report['task']}': {'done' if report['ok'] else 'STOPPED'} — "
+             f"{report['duration_s']:.1f} s simulated ({report['tracked_motion_s']:.1f} s of motion) "
+             f"in {report['wall_s']:.1f} s"]
+    for s in report["steps"]:
+        mark = "ok  " if s["ok"] else "FAIL"
+        retry = f" (attempt {s['attempts']})" if s["attempts"] > 1 else ""
+        lines.append(f"  {mark} {s['path']:>5}  {s['name']:<45} {s['duration_s']:8.1f} s{retry}"
+                     + (f"\n         {s['reason']}" if s["reason"] and not s["ok"] else ""))
+    for name, a in report["arms"].items():
+        pe, oe = a["position_error_m"], a["orientation_error_rad"]
+        if pe["max"] is not None:
+            lines.append(f"  arm {name}: position error median {pe['median'] * 1e3:.4f} / max "
+                         f"{pe['max'] * 1e3:.4f} mm, orientation max {oe['max']:.1e} rad, peak torque "
+                         f"{a['peak_torque_fraction'] * 100:.0f} %, joint velocity "
+                         f"{a['peak_joint_velocity_fraction'] * 100:.0f} % of the limits")
+    for name, t in report["temperatures"].items():
+        lines.append(f"  {name}: {t['final_c']:.1f} °C at the end, {t['max_c']:.1f} °C at most")
+    for obj, c in report["contents"].items():
+        lines.append(f"  {obj}: " + ", ".join(f"{k} {v:.1f}" for k, v in c.items()))
+    if report["spilled"]:
+        lines.append("  spilled: " + ", ".join(f"{k} {v:.1f}" for k, v in report["spilled"].items()))
+    if report["log"]:
+        lines.append(f"  log: {report['log']}")
+    if not report["ok"]:
+        lines.append(f"stopped: {report['reason']}")
+    return "\n".join(lines)

@@ -1,0 +1,241 @@
+"""The recipe's state machine (thesis 4.2.4, fig. 4.31): run the steps, retry, stop safely.
+
+Each step runs against the world as it is when the step starts: a motion is turned into a
+task from the arms' current poses and the objects' current poses
+(:func:`fondue_cli.task.recipe.motion_task`), every arm that the step does not move holds
+where it is, and the plan is tracked by the same run loop as `fondue run` on a task. A
+failing step is retried as its ``on_failure`` says; a step that still fails ends the
+recipe: the arms are held still and the result says which step failed and why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fondue_cli.errors import Diagnostics, FondueError
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.robot.panda import READY_Q
+from fondue_cli.run.loop import RunResult, arm_models, run_plan
+from fondue_cli.run.record import Event
+from fondue_cli.task import model as m
+from fondue_cli.task import recipe as rc
+from fondue_cli.tracking.state import RobotState
+
+WAIT_STEP_S = 1.0  # fast-forward resolution of a wait with nothing pouring
+POUR_STEP_S = 0.05  # while something pours
+
+
+@dataclass
+class StepResult:
+    """One executed step (a repeated step appears once per round)."""
+
+    path: str
+    name: str
+    kind: str
+    ok: bool
+    duration_s: float  # simulated time
+    reason: str | None = None
+    attempts: int = 1
+    run: RunResult | None = None  # for motions
+
+
+@dataclass
+class RecipeResult:
+    recipe: rc.Recipe
+    steps: list[StepResult] = field(default_factory=list)
+    ok: bool = True
+    reason: str | None = None
+    stopped: bool = False
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    temperatures: list[tuple[float, float]] = field(default_factory=list)  # (t, pot_temperature)
+    events: list[Event] = field(default_factory=list)
+
+
+class RecipeRunner:
+    """Runs a recipe on a :class:`RecipeWorld`.
+
+    ``progress(kind, message, fraction)`` is called for people (step started / finished,
+    wait progress); ``log`` (a :class:`~fondue_cli.recipe.log.RecipeLog`) records it all.
+    """
+
+    def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
+                 model_error: float = 0.0, seed: int = 0,
+                 progress: Callable[[str, str, float | None], None] | None = None,
+                 log=None) -> None:
+        self.recipe = recipe
+        self.world = world
+        self.controller = controller
+        self.model_error = model_error
+        self.seed = seed
+        self.progress = progress or (lambda kind, message, fraction: None)
+        self.log = log
+        self.models = {name: m_ for name, m_ in
+                       arm_models(_placeholder_task(recipe), model_error, seed).items()}
+        self.result = RecipeResult(recipe)
+        self.t0 = world.time
+
+    # ------------------------------------------------------------------ the world's state
+
+    def env(self) -> dict[str, float]:
+        env = dict(self.recipe.parameters)
+        env.update(self.world.quantities())
+        env["elapsed_s"] = self.world.time - self.t0
+        return env
+
+    def arm_poses(self) -> dict[str, m.Pose]:
+        out = {}
+        st = RobotState()
+        for i, name in enumerate(self.world.arm_names):
+            self.world.read(i, st)
+            p, R = self.models[name].tool_pose(st.q)
+            out[name] = m.Pose(p, quat.from_matrix(R), np.zeros(3), np.zeros(3))
+        return out
+
+    def _note_temperature(self) -> None:
+        for sname, pot in self.world.state.pots.items():
+            self.result.temperatures.append((self.world.time, pot.temperature))
+            break
+
+    # ------------------------------------------------------------------ running
+
+    def run(self, from_step: int = 0) -> RecipeResult:
+        w0 = time.perf_counter()
+        try:
+            for step in self.recipe.steps[from_step:]:
+                if not self._run_with_retries(step):
+                    break
+        finally:
+            self.result.wall_s = time.perf_counter() - w0
+            self.result.sim_s = self.world.time - self.t0
+        return self.result
+
+    def _run_with_retries(self, step: rc.Step) -> bool:
+        attempt = 0
+        while True:
+            attempt += 1
+            self.progress("start", f"{step.path} {step.name}", None)
+            t0 = self.world.time
+            label = f"{step.path} {step.name}"
+            if self.log is not None:
+                self.log.step_started(t0, label)
+            ok, reason, run = self._run(step)
+            res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run)
+            self.result.steps.append(res)
+            self._note_temperature()
+            if self.log is not None:
+                self.log.temperatures(self.result.temperatures)
+                self.log.step_finished(self.world.time, label, ok, reason)
+            if ok:
+                self.progress("done", f"{step.path} {step.name} ({res.duration_s:.1f} s)", None)
+                return True
+            self.progress("fail", f"{step.path} {step.name}: {reason}", None)
+            if attempt > step.retries or (run is not None and run.stop_kind == "collision"):
+                self.result.ok = False
+                self.result.stopped = True
+                self.result.reason = f"step {step.path} '{step.name}' failed: {reason}"
+                return False
+
+    def _run(self, step: rc.Step) -> tuple[bool, str | None, RunResult | None]:
+        if isinstance(step, rc.MoveStep):
+            return self._move(step)
+        if isinstance(step, rc.GripperStep):
+            arm = self.world.arm_names.index(step.arm)
+            why = self.world.gripper(arm, step.action, step.width, step.force, step.target)
+            return why is None, why, None
+        if isinstance(step, rc.WaitStep):
+            return self._wait(step.until, step.timeout, step.name)
+        if isinstance(step, rc.CheckStep):
+            env = self.env()
+            if step.condition.evaluate(env):
+                return True, None, None
+            shown = ", ".join(f"{n} = {env[n]:.4g}" for n in sorted(step.condition.names))
+            return False, f"'{step.condition}' does not hold ({shown})", None
+        if isinstance(step, rc.RepeatStep):
+            return self._repeat(step)
+        raise AssertionError(f"unknown step {step!r}")
+
+    def _move(self, step: rc.MoveStep) -> tuple[bool, str | None, RunResult | None]:
+        starts = self.arm_poses()
+        diags = Diagnostics(step.file)
+        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True)
+        if task is None:
+            return False, "; ".join(d.message for d in diags.items[:3]), None
+        task = _with_every_arm(task, starts, self.recipe.scene.bases)
+        if task.tracking.posture is None:
+            # over a chain of motions the nullspace drifts unless every motion pulls towards
+            # one stable posture: the ready configuration (thesis 4.2.4, q_stable)
+            task = dataclasses.replace(task, tracking=dataclasses.replace(task.tracking, posture=READY_Q.copy()))
+        try:
+            plan = plan_task(task)
+        except FondueError as err:
+            return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
+        sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
+        run = run_plan(plan, self.world, self.controller, models=self.models,
+                       model_error=self.model_error, sink=sink, settle_time=0.05)
+        self.result.events.extend(run.record.events)
+        if run.stopped:
+            return False, run.reason, run
+        return True, None, run
+
+    def _wait(self, until, timeout: float, name: str) -> tuple[bool, str | None, None]:
+        t0 = self.world.time
+        while not until.evaluate(self.env()):
+            waited = self.world.time - t0
+            if waited >= timeout:
+                env = self.env()
+                shown = ", ".join(f"{n} = {env[n]:.4g}" for n in sorted(until.names))
+                return False, f"'{until}' did not hold within {timeout:g} s ({shown})", None
+            pouring = any(self.world.state.contents.get(h.name) for h in self.world.held.values())
+            dt = POUR_STEP_S if pouring else WAIT_STEP_S
+            self.world.fast_forward(min(dt, timeout - waited))
+            self._note_temperature()
+            self.progress("wait", name, min(1.0, (self.world.time - t0) / timeout))
+        return True, None, None
+
+    def _repeat(self, step: rc.RepeatStep) -> tuple[bool, str | None, None]:
+        t0 = self.world.time
+        rounds = 0
+        while True:
+            for sub in step.steps:
+                if not self._run_with_retries(sub):
+                    return False, self.result.reason, None
+                self.result.stopped = False  # the repeat decides
+            rounds += 1
+            if step.until is not None and step.until.evaluate(self.env()):
+                return True, None, None
+            if step.times is not None and rounds >= step.times:
+                if step.until is None:
+                    return True, None, None
+                return False, f"'{step.until}' did not hold after {rounds} rounds", None
+            if step.timeout is not None and self.world.time - t0 >= step.timeout:
+                return False, f"'{step.until}' did not hold within {step.timeout:g} s ({rounds} rounds)", None
+
+
+def _placeholder_task(recipe: rc.Recipe) -> m.Task:
+    """A task with the scene's arms at their bases (for the controllers' models)."""
+    arms = {}
+    for name, (p, q) in recipe.scene.bases.items():
+        home = m.Pose(p, q, np.zeros(3), np.zeros(3))
+        arms[name] = m.Arm(name, "panda", np.asarray(p, float), np.asarray(q, float), home, None, home)
+    return m.Task("", recipe.name, 1.0, 0.001, "double_integrator", 0.01, 1e-6, arms, (), m.Tracking(), {})
+
+
+def _with_every_arm(task: m.Task, starts: dict[str, m.Pose], bases: dict) -> m.Task:
+    """The step's task with every arm of the scene, those it does not move holding still."""
+    arms = {}
+    for name, (base_p, base_q) in bases.items():
+        if name in task.arms:
+            arms[name] = task.arms[name]
+        else:
+            pose = starts[name]
+            arms[name] = m.Arm(name, "panda", np.asarray(base_p, float), np.asarray(base_q, float),
+                               pose, pose, pose)
+    return dataclasses.replace(task, arms=arms)
