@@ -49,8 +49,8 @@ def test_a_stopped_run_exits_4_with_the_reason(run_cli, tmp_path):
 
 
 def test_bad_options_are_user_errors(run_cli, tmp_path):
-    r = run_cli("run", str(TASKS / "reach.yaml"), "--log", str(tmp_path / "x.mcap"))
-    assert r.code == 2 and ".npz" in r.err and "Traceback" not in r.err
+    r = run_cli("run", str(TASKS / "reach.yaml"), "--log", str(tmp_path / "x.txt"))
+    assert r.code == 2 and ".mcap" in r.err and ".npz" in r.err and "Traceback" not in r.err
     r = run_cli("run", str(tmp_path / "missing.yaml"))
     assert r.code != 0 and "Traceback" not in r.err
     r = run_cli("run", str(TASKS / "reach.yaml"), "--model-error", "2")

@@ -65,11 +65,17 @@ def test_every_example_task_runs_with_every_controller(example_runs):
             continue
         assert report["ok"], (name, controller, report["reason"])
         for arm, a in report["arms"].items():
-            assert a["position_error_m"]["max"] < 1e-3, (name, controller, arm, a)
-            assert a["orientation_error_rad"]["max"] < 1e-2, (name, controller, arm, a)
-            assert a["peak_torque_fraction"] <= 1.0 and a["peak_joint_velocity_fraction"] <= 1.0
+            # the issue's targets with the exact model: 10 µm, 5e-5 rad
+            assert a["position_error_m"]["max"] < 10e-6, (name, controller, arm, a)
+            assert a["orientation_error_rad"]["max"] < 5e-5, (name, controller, arm, a)
+            assert a["peak_torque_fraction"] <= 1.0 and a["peak_joint_velocity_fraction"] < 0.95
         rec = next(iter(result.record.arms.values()))
         assert (rec.arrays()["phase"] == TRACK).sum() == result.plan.arms[arm].samples.t.size
+    # vase: joints 1 and 3 line up as joint 2 crosses 0; ik's posture no longer drives them
+    # to their velocity limit (it did, with the M-weighted nullspace: 655 µm)
+    vase = runs["vase"][1]["arms"]["right"]
+    assert vase["peak_joint_velocity_fraction"] < 0.7, vase
+    assert vase["position_error_m"]["max"] < (0.1e-6 if controller == "ik" else 3e-6), vase
 
 
 TWO_ARMS_APART = (ROOT / "tasks" / "two-arms-meet.yaml").read_text().replace(
@@ -101,11 +107,28 @@ def short_task(duration=1.5, goal="[0.45, 0.15, 0.35]", extra=""):
     return load_task_text(SHORT.format(duration=duration, goal=goal, extra=extra), "short.yaml")
 
 
-def test_model_error_keeps_tracking_within_a_millimetre():
-    result, report = run(short_task(), "osc", model_error=0.1)
+POINT_DOWN = (ROOT / "tasks" / "orientation-point-down.yaml").read_text()
+
+
+@pytest.mark.parametrize("controller", ["osc", "mpc", "ik"])
+def test_model_error_keeps_tracking_within_a_millimetre(controller):
+    """--model-error 0.1 on the example that was worst without integral action (osc: 1.2 mm,
+    1.8e-2 rad): every controller stays well below 1 mm, and the integral is what does it."""
+    task = load_task_text(POINT_DOWN, "orientation-point-down.yaml")
+    result, report = run(task, controller, model_error=0.1)
     assert report["ok"], report["reason"]
-    pe = report["arms"]["right"]["position_error_m"]["max"]
-    assert 1e-6 < pe < 1e-3  # clearly worse than the exact model, still below 1 mm
+    a = report["arms"]["right"]
+    pe, oe = a["position_error_m"]["max"], a["orientation_error_rad"]["max"]
+    assert 1e-6 < pe < 0.5e-3, a  # clearly worse than the exact model, well below 1 mm
+    assert oe < 1e-2, a
+    if controller == "osc":
+        text = POINT_DOWN.replace("tracking:", "tracking:\n  integral: 0") if "tracking:" in POINT_DOWN \
+            else POINT_DOWN + "tracking: {integral: 0}\n"
+        _, without = run(load_task_text(text, "no-integral.yaml"), controller, model_error=0.1)
+        b = without["arms"]["right"]
+        assert b["position_error_m"]["max"] > 2.5 * pe and b["position_error_m"]["median"] > 5 * \
+            a["position_error_m"]["median"], (a, b)
+        assert b["orientation_error_rad"]["max"] > 2.0 * oe, (a, b)
 
 
 @pytest.mark.parametrize("controller", ["osc", "mpc", "ik"])
@@ -124,9 +147,11 @@ def test_a_push_is_rejected_and_the_arm_returns_to_the_plan(controller):
     track = a["phase"] == TRACK
     t, err = a["t"][track], a["position_error"][track]
     during = (t > t_push["t"]) & (t < t_push["t"] + 0.2)
-    assert err[during].max() > 2e-4  # the push moved the arm
-    assert err[-1] < 1e-5  # and it came back to the plan
-    assert err[t > t_push["t"] + 0.8].max() < 0.05 * err[during].max()
+    # the push moved the arm (ik, the stiffest, by 0.18 mm; osc by 3.5 mm), far beyond the
+    # tracking error before it
+    assert err[during].max() > 1e-4 and err[during].max() > 1e4 * err[t < t_push["t"]].max()
+    assert err[-1] < 1e-7  # and it came back to the plan
+    assert err[t > t_push["t"] + 0.8].max() < 1e-4 * err[during].max()
 
 
 def test_saturation_stop_triggers_and_holds_the_arm():

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.geometry import sphere
 from fondue_cli.lqt.riccati import riccati_gains
@@ -17,6 +18,7 @@ from fondue_cli.tracking.lqr import axis_system, preview_weights, stationary_gai
 from fondue_cli.tracking.mpc import HorizonGains
 from fondue_cli.tracking.priority import Resolver, hierarchical
 from fondue_cli.tracking.reference import Discretization, Reference
+from fondue_cli.task.load import load_task_text
 from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
 
 
@@ -26,11 +28,14 @@ def model() -> PandaModel:
 
 
 def test_stationary_gain_is_the_limit_of_the_dp_recursion():
-    for order, semi in ((1, False), (2, False), (2, True)):
-        s = axis_system(order, 1e-3, 50.0, semi)
+    for order, semi, integral in ((1, False, 0.0), (2, False, 0.0), (2, True, 0.0), (1, False, 25.0),
+                                  (2, True, 25.0)):
+        s = axis_system(order, 1e-3, 50.0, semi, integral)
+        n = s.A.shape[0]
+        assert s.order == order and n == order + (integral > 0)
         K, P = stationary_gain(s)
-        T = 4000
-        g = riccati_gains(s.A, s.B, np.zeros((T, order)), np.repeat(s.Q[None], T, 0),
+        T = 20000 if integral else 4000  # the integral's slow pole needs a longer horizon
+        g = riccati_gains(s.A, s.B, np.zeros((T, n)), np.repeat(s.Q[None], T, 0),
                           np.repeat(s.R[None], T - 1, 0))
         np.testing.assert_allclose(K, g.K[0], rtol=1e-9)
     # close to the continuous-time Butterworth gains [ω², √2 ω] (and ω for order 1)
@@ -38,6 +43,31 @@ def test_stationary_gain_is_the_limit_of_the_dp_recursion():
     np.testing.assert_allclose(K2[0], [2500.0, np.sqrt(2) * 50.0], rtol=0.1)
     K1, _ = stationary_gain(axis_system(1, 1e-3, 50.0))
     assert K1[0, 0] == pytest.approx(50.0, rel=0.05)
+
+
+def test_integral_state_removes_a_constant_disturbance():
+    """One axis of the osc loop, semi-implicit Euler, a constant disturbance acceleration d:
+    without the integral the error settles at d/k_p; with it at d/(k_p + k_i T_leak) (the
+    leak), and the integral's clamp bounds what it can push."""
+    dt, d = 1e-3, 0.5
+    for integral in (0.0, 25.0):
+        s = axis_system(2, dt, 50.0, True, integral)
+        K, _ = stationary_gain(s)
+        kp, kv = K[0, 0], K[0, 1]
+        ki = K[0, 2] if integral else 0.0
+        rho = s.A[-1, -1] if integral else 1.0
+        p = v = z = 0.0
+        for _ in range(20000):
+            e = -p
+            u = kp * e - kv * v + ki * z + d
+            z = rho * z + dt * e
+            v += dt * u
+            p += dt * v
+        expected = d / (kp + ki / (1.0 - rho) * dt) if integral else d / kp
+        assert p == pytest.approx(expected, rel=1e-6)
+        if integral:
+            assert p < 0.03 * without  # more than 30× smaller
+        without = p
 
 
 def test_chart_maps_are_the_sphere_maps():
@@ -160,27 +190,71 @@ def test_position_priority_keeps_the_position_when_orientation_conflicts(model):
     assert np.abs(out["none"][:3]).max() > 1e3 * np.abs(out["position"][:3]).max()
 
 
-def test_mpc_table_gain_is_the_horizon_lqt_in_torques(model):
+@pytest.mark.parametrize("integral", [0.0, 25.0])
+def test_mpc_table_gain_is_the_horizon_lqt_in_torques(model, integral):
     """The tabulated per-axis gain equals the thesis's H-step LQT with the 6-state, 7-torque
-    A, B of 3.2.1 solved directly (riccati_gains), terminal cost Q."""
+    A, B of 3.2.1 solved directly (riccati_gains), terminal cost Q; with integral action the
+    9-state system with the three leaky integrals of the position error."""
     dt, H, r = 1e-3, 20, 1e-9
     rng = np.random.default_rng(5)
     q = rng.uniform(panda.Q_MIN + 0.3, panda.Q_MAX - 0.3)
     model.update(q, np.zeros(7))
     JM = model.jacobian()[:3] @ model.mass_matrix_inverse()
-    A = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    I3, O3 = np.eye(3), np.zeros((3, 3))
+    A = np.block([[I3, dt * I3], [O3, I3]])
     B = np.vstack([0.5 * dt**2 * JM, dt * JM])
     Q = np.diag([1.0] * 3 + [0.0] * 3)
-    g = riccati_gains(A, B, np.zeros((H + 1, 6)), np.repeat(Q[None], H + 1, 0),
+    n = 6
+    if integral:
+        rho = axis_system(2, dt, 1.0, False, integral).A[-1, -1]
+        A = np.block([[A, np.zeros((6, 3))], [dt * I3, O3, rho * I3]])
+        B = np.vstack([B, np.zeros((3, 7))])
+        Q = np.diag([1.0] * 3 + [0.0] * 3 + [integral**2] * 3)
+        n = 9
+    g = riccati_gains(A, B, np.zeros((H + 1, n)), np.repeat(Q[None], H + 1, 0),
                       np.repeat(r * np.eye(7)[None], H, 0))
-    x0 = rng.normal(size=6) * 1e-3
+    x0 = rng.normal(size=n) * 1e-3
     v_direct = JM @ (g.K[0] @ (-x0))
     X = model.mass_matrix_inverse() @ model.jacobian()[:3].T
     s, V = np.linalg.eigh(X.T @ X)
-    table = HorizonGains(dt, False, H, r / np.median(s), terminal="q")
-    K = table.gains(r / s, np.zeros((3, 2)))
-    v_table = V @ (K[:, 0] * (V.T @ -x0[:3]) + K[:, 1] * (V.T @ -x0[3:]))
+    table = HorizonGains(dt, False, H, r / np.median(s), terminal="q", integral=integral)
+    K = table.gains(r / s, np.zeros((3, 3 if integral else 2)))
+    rot = K[:, 0] * (V.T @ -x0[:3]) + K[:, 1] * (V.T @ -x0[3:6])
+    if integral:
+        rot += K[:, 2] * (V.T @ -x0[6:])
+    v_table = V @ rot
     np.testing.assert_allclose(v_table, v_direct, rtol=1e-4, atol=1e-6 * np.abs(v_direct).max())
+
+
+def test_velocity_resolution_moves_the_nullspace_towards_the_posture(model):
+    """tasks/vase.yaml at 1.2 s, joint 2 near 0 (joints 1 and 3 about to line up), the
+    posture READY_Q far away: the velocity resolution (W = I, what ik uses) projects the
+    posture q̇₀ = k (q_s − q) orthogonally, a descent direction of ‖q_s − q‖² (q̇₀ᵀ N q̇₀ ≥ 0,
+    Liégeois' projected gradient); the M-weighted projector's oblique N_M q̇₀ climbs it, the
+    wrong-way drift that later swung joints 1 and 3 to their velocity limit."""
+    q = np.array([-0.04, -0.16, 0.44, -2.6, 0.11, 2.45, 1.09])
+    model.update(q, np.zeros(7))
+    J = model.jacobian()
+    dq0 = 5.0 * (np.array(panda.READY_Q) - q)
+    plain, weighted = np.zeros(7), np.zeros(7)
+    Resolver("position", weighted=False).velocity(model, np.zeros(6), dq0, plain)
+    Resolver("position", weighted=True).velocity(model, np.zeros(6), dq0, weighted)
+    np.testing.assert_allclose(J @ plain, 0.0, atol=1e-9)  # both keep the tool still
+    np.testing.assert_allclose(J @ weighted, 0.0, atol=1e-9)
+    P = np.eye(7) - np.linalg.pinv(J) @ J  # the orthogonal projector
+    np.testing.assert_allclose(plain, P @ dq0, atol=1e-9)
+    assert np.linalg.norm(plain) <= np.linalg.norm(dq0)
+    assert dq0 @ plain > 1.5  # towards the posture
+    assert dq0 @ weighted < -1.0  # away from it
+
+
+def test_the_integral_key_is_read_and_checked():
+    base = "fondue: 1\nname: t\nduration: 1.0\narms:\n  right:\n    start: home\n    goal: {position: [0.45, 0.1, 0.4]}\n"
+    assert load_task_text(base, "t.yaml").tracking.integral == 25.0
+    assert load_task_text(base + "tracking: {integral: 0}\n", "t.yaml").tracking.integral == 0.0
+    with pytest.raises(FondueError) as err:
+        load_task_text(base + "tracking: {integral: 150}\n", "t.yaml")
+    assert "tracking.integral" in str(err.value) and "100" in str(err.value)
 
 
 def test_guard_saturates_then_stops_and_catches_nan():

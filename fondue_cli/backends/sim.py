@@ -90,10 +90,13 @@ class _Arm:
         self.mode = TORQUE
         self.tau = np.zeros(7)  # motor torque of the last step
         self.dq_cmd = np.zeros(7)
+        self.acc = np.zeros(7)
         self.disturbance = JointDisturbance(level, seed)
         self.q = np.zeros(7)
         self.dq = np.zeros(7)
+        self.read_at = -1  # the step count when q, dq were last read (they are the state then)
         self.tau_max = np.asarray(panda.TAU_MAX, float)
+        self.neg_tau_max = -self.tau_max
 
 
 class SimBackend:
@@ -210,14 +213,25 @@ class SimBackend:
             pb.resetJointState(a.body, j, FINGER, 0.0, physicsClientId=self.cid)
         a.q[:] = q
         a.dq[:] = dq
+        a.read_at = self._steps
+
+    def _joint_states(self, a: _Arm) -> None:
+        """a.q, a.dq from PyBullet, unless already read since the last step."""
+        if a.read_at == self._steps:
+            return
+        states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=self.cid)
+        q, dq = a.q, a.dq
+        for j in range(7):
+            s = states[j]
+            q[j] = s[0]
+            dq[j] = s[1]
+        a.read_at = self._steps
 
     def read(self, arm: int, state: RobotState) -> None:
         a = self.arms[arm]
-        states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=self.cid)
-        for j in range(7):
-            s = states[j]
-            state.q[j] = s[0]
-            state.dq[j] = s[1]
+        self._joint_states(a)
+        state.q[:] = a.q
+        state.dq[:] = a.dq
         state.tau[:] = a.tau
         state.t = self._t
 
@@ -225,7 +239,8 @@ class SimBackend:
         a = self.arms[arm]
         a.mode = command.mode
         if command.mode == TORQUE:
-            np.clip(command.tau, -a.tau_max, a.tau_max, out=a.tau)
+            np.minimum(command.tau, a.tau_max, out=a.tau)
+            np.maximum(a.tau, a.neg_tau_max, out=a.tau)
         else:
             a.dq_cmd[:] = command.dq
 
@@ -234,11 +249,8 @@ class SimBackend:
         for a in self.arms:
             if a.mode == VELOCITY:
                 self._servo(a)
-            states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=cid) \
-                if a.disturbance.level > 0.0 else None
-            if states is not None:
-                for j in range(7):
-                    a.dq[j] = states[j][1]
+            if a.disturbance.level > 0.0:
+                self._joint_states(a)
                 applied = a.tau + a.disturbance.torque(a.dq)
             else:
                 applied = a.tau
@@ -256,16 +268,16 @@ class SimBackend:
 
     def _servo(self, a: _Arm) -> None:
         """The joint velocity interface: τ = M (q̇_cmd − q̇)/dt + h on the true model."""
-        states = pb.getJointStates(a.body, ARM_JOINTS, physicsClientId=self.cid)
-        for j in range(7):
-            a.q[j] = states[j][0]
-            a.dq[j] = states[j][1]
+        self._joint_states(a)
         m = a.model
         m.update(a.q, a.dq)
-        acc = (a.dq_cmd - a.dq) / self.dt
+        acc = a.acc
+        np.subtract(a.dq_cmd, a.dq, out=acc)
+        acc *= 1.0 / self.dt
         np.matmul(m.mass_matrix(), acc, out=a.tau)
         a.tau += m.nonlinear_effects()
-        np.clip(a.tau, -a.tau_max, a.tau_max, out=a.tau)
+        np.minimum(a.tau, a.tau_max, out=a.tau)
+        np.maximum(a.tau, a.neg_tau_max, out=a.tau)
 
     def contact(self) -> Contact | None:
         cid = self.cid

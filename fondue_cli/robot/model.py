@@ -93,19 +93,25 @@ DEFAULT_DAMPING = Damping()
 _HALF_UPPER: dict[int, np.ndarray] = {}
 
 
-def symmetrize_upper(U: np.ndarray, out: np.ndarray) -> np.ndarray:
+def symmetrize_upper(U: np.ndarray, out: np.ndarray, scratch: np.ndarray | None = None) -> np.ndarray:
     """``out = triu(U) + triu(U, 1)ᵀ``: the symmetric matrix whose upper triangle is U's.
 
     Pinocchio's ``crba`` and ``computeMinverse`` and LAPACK's ``potri`` fill only the upper
     triangle. Done as ``H = U ∘ mask; out = H + Hᵀ`` with mask 1 above the diagonal, 1/2 on
     it and 0 below, which is exact and much faster than ``np.triu`` on small matrices.
+    ``scratch`` (n×n, not ``out``) holds H; without it H is written into ``out`` and the
+    sum, whose operands then overlap, is buffered by numpy (slower).
     """
     n = U.shape[0]
     mask = _HALF_UPPER.get(n)
     if mask is None:
         mask = _HALF_UPPER[n] = np.triu(np.ones((n, n)), 1) + 0.5 * np.eye(n)
-    np.multiply(U, mask, out=out)
-    np.add(out, out.T, out=out)  # numpy buffers the overlapping operand
+    if scratch is None:
+        np.multiply(U, mask, out=out)
+        np.add(out, out.T, out=out)  # numpy buffers the overlapping operand
+        return out
+    np.multiply(U, mask, out=scratch)
+    np.add(scratch, scratch.T, out=out)
     return out
 
 
@@ -206,6 +212,13 @@ def se3(base: pin.SE3 | np.ndarray | tuple | None) -> pin.SE3:
     return X
 
 
+def _frozen_view(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (which stays writable)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
 def _readonly(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """A preallocated buffer and a read-only view of it (what accessors hand out)."""
     buf = np.zeros(shape)
@@ -259,14 +272,22 @@ class PandaModel:
         n = self.nq
         self._q, self._q_ro = _readonly((n,))
         self._dq, self._dq_ro = _readonly((n,))
-        self._p, self._p_ro = _readonly((3,))
-        self._R, self._R_ro = _readonly((3, 3))
         self._J, self._J_ro = _readonly((6, n))
         self._drift, self._drift_ro = _readonly((6,))
         self._M, self._M_ro = _readonly((n, n))
-        self._h, self._h_ro = _readonly((n,))
-        self._g, self._g_ro = _readonly((n,))
+        self._M_half = np.zeros((n, n))
         self._c, self._c_ro = _readonly((n,))
+        self._c_ready = False
+        # Read-only views of what Pinocchio computes in place in self.data (its arrays never
+        # move): the tool placement, h and g need no copy per cycle.
+        d = self.data
+        tool = d.oMf[self.tool_frame_id]
+        self._p = tool.translation
+        self._R = tool.rotation
+        self._h = d.nle
+        self._g = d.g
+        self._p_ro, self._R_ro, self._h_ro, self._g_ro = (
+            _frozen_view(a) for a in (self._p, self._R, self._h, self._g))
         self._M_inv, self._M_inv_ro = _readonly((n, n))
         self._Lambda, self._Lambda_ro = _readonly((6, 6))
         self._mu, self._mu_ro = _readonly((6,))
@@ -318,25 +339,18 @@ class PandaModel:
         One ``pin.computeAllTerms`` pass (forward kinematics with velocities and zero
         joint acceleration, joint Jacobians, CRBA, RNEA non-linear effects, gravity).
         """
-        model, d = self.model, self.data
+        model, d, fid = self.model, self.data, self.tool_frame_id
         np.copyto(self._q, q)
         np.copyto(self._dq, dq)
         pin.computeAllTerms(model, d, self._q, self._dq)
-        oMf = pin.updateFramePlacement(model, d, self.tool_frame_id)
-        np.copyto(self._p, oMf.translation)
-        np.copyto(self._R, oMf.rotation)
-        np.copyto(self._J, pin.getFrameJacobian(model, d, self.tool_frame_id, _LWA))
+        pin.updateFramePlacement(model, d, fid)  # in place: self._p, self._R
+        np.copyto(self._J, pin.getFrameJacobian(model, d, fid, _LWA))
         # computeAllTerms leaves data.a = the joint spatial accelerations for q̈ = 0; the
         # *classical* acceleration of the tool point (linear part + ω × v correction) is
         # d/dt (J q̇) = J̇ q̇. (The spatial acceleration's linear part is not.)
-        np.copyto(
-            self._drift,
-            pin.getFrameClassicalAcceleration(model, d, self.tool_frame_id, _LWA).vector,
-        )
-        symmetrize_upper(d.M, self._M)  # CRBA fills the upper triangle only
-        np.copyto(self._h, d.nle)
-        np.copyto(self._g, d.g)
-        np.subtract(self._h, self._g, out=self._c)
+        np.copyto(self._drift, pin.getFrameClassicalAcceleration(model, d, fid, _LWA).vector)
+        symmetrize_upper(d.M, self._M, self._M_half)  # CRBA fills the upper triangle only
+        self._c_ready = False  # C q̇ = h − g on request
         self._updated = True
         self._os_ready = False
 
@@ -382,6 +396,9 @@ class PandaModel:
     def coriolis(self) -> np.ndarray:
         """``C(q̇) q̇ = h − g`` (7): Coriolis and centrifugal torques (2.1.3)."""
         self._need_update()
+        if not self._c_ready:
+            np.subtract(self._h, self._g, out=self._c)
+            self._c_ready = True
         return self._c_ro
 
     def gravity(self) -> np.ndarray:
@@ -397,14 +414,14 @@ class PandaModel:
         if self._os_ready:
             return
         Minv = pin.computeMinverse(self.model, self.data, self._q)  # upper triangle
-        symmetrize_upper(Minv, self._M_inv)
+        symmetrize_upper(Minv, self._M_inv, self._M_half)
         Minv_Jt = self._M_inv @ self._J.T
         Lambda, self._lambda2 = damped_inverse(self._J @ Minv_Jt, self.damping)
         np.copyto(self._Lambda, Lambda)
         np.matmul(Minv_Jt, Lambda, out=self._J_pinv)
         # Λ J M⁻¹ = J⁺ᵀ (Λ and M⁻¹ are symmetric)
         JpT = self._J_pinv.T
-        np.matmul(JpT, self._c, out=self._mu)
+        np.matmul(JpT, self.coriolis(), out=self._mu)
         self._mu -= Lambda @ self._drift
         np.matmul(JpT, self._g, out=self._p_task)
         self._os_ready = True

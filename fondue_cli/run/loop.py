@@ -238,8 +238,8 @@ def run_plan(plan: Plan, backend, controller: str | None = None, *, models: dict
         event("phase", None, "track")
         active = trackers
         t0 = backend.time
-        for tr in trackers:
-            tr.start(t0)
+        for tr, settled in zip(trackers, holds_at_start):
+            tr.start(t0, integral=settled.s)  # the integral learnt while settling carries on
         w0 = _clock()
         for k in range(N):
             if on_cycle is not None:

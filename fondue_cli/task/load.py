@@ -802,7 +802,7 @@ class _TaskBuilder:
             return m.Tracking()
         tm = r.mapping(node, "tracking", optional=("controller", "priority", "horizon",
                                                    "max_position_error", "max_orientation_error",
-                                                   "bandwidth", "posture"))
+                                                   "bandwidth", "posture", "integral"))
         if tm is None:
             return None
         d = m.Tracking()
@@ -821,6 +821,13 @@ class _TaskBuilder:
             r.error(f"tracking.bandwidth = {bw:g} rad/s is too high for a 1 kHz loop", tm.get("bandwidth"),
                     "use at most 200 rad/s (the default is 50)")
             bw = None
+        integral = r.number(tm.get("integral"), "tracking.integral", nonnegative=True, unit="rad/s") \
+            if "integral" in tm else d.integral
+        if integral is not None and bw is not None and integral > 2.0 * bw:
+            r.error(f"tracking.integral = {integral:g} rad/s is faster than twice the bandwidth "
+                    f"({bw:g} rad/s)", tm.get("integral"),
+                    f"use at most {2.0 * bw:g} rad/s (the default is 25; 0 turns the integral action off)")
+            integral = None
         posture = d.posture
         if "posture" in tm:
             posture = r.vector(tm.get("posture"), "tracking.posture", 7, unit="rad")
@@ -837,9 +844,9 @@ class _TaskBuilder:
                     posture = None
             if posture is None:
                 return None
-        if None in (controller, priority, horizon, pe, oe, bw):
+        if None in (controller, priority, horizon, pe, oe, bw, integral):
             return None
-        return m.Tracking(controller, priority, horizon, pe, oe, bw, posture)
+        return m.Tracking(controller, priority, horizon, pe, oe, bw, posture, integral)
 
 
 def build_motion(node: YNode, file: str, text: str, context: StepContext, diags: Diagnostics,

@@ -259,6 +259,7 @@ class Tracking:
     max_orientation_error: float = 0.1  # rad
     bandwidth: float = 50.0  # rad/s: closed-loop bandwidth of the tracking LQT (R = Q / bandwidth^4)
     posture: np.ndarray | None = None  # (7,) rad: q_stable of the nullspace posture task; None = start
+    integral: float = 25.0  # rad/s: weight ω_I of the LQT's integral state (Q_z = ω_I²); 0 = none
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,14 @@ vector of ε_plan ⊗ ε*, i.e. the orientation error in the chart of the curren
 see :mod:`.orientation`) and the measured task velocity ``ν = J q̇ − lag J̇ q̇``
 (:class:`~.reference.Discretization`), a subclass turns (e, ν) into the task command
 ``self.task`` and the joint command.
+
+Integral action (``integral`` = ω_I > 0, :mod:`.lqr`): the LQT's augmented state ``s``
+(6, [position; orientation], world axes) is the leaky integral of e, updated after the
+command, ``s ← clip(ρ s + dt e, ±s_max)``; the command uses ``k_i s``. The clamp ``s_max``
+lets the integral push at most as hard as the proportional term does at the task's error
+bound (``k_i s_max = k_p e_max``, e_max = tracking.max_position_error and
+max_orientation_error). The orientation's integral sums φ in world axes: the charts of
+nearby orientations agree to first order in φ.
 """
 
 from __future__ import annotations
@@ -40,30 +48,48 @@ class TaskTracker:
     name = "tracker"
     mode = 0
     order = 2
+    weighted = True  # M-weighted resolution (torque control); False: J⁺ with W = I
 
     def __init__(self, model: PandaModel, reference: Reference, *, priority: str = "position",
                  bandwidth: float = 50.0, horizon: int = 20, posture: np.ndarray | None = None,
-                 posture_bandwidth: float = 5.0) -> None:
+                 posture_bandwidth: float = 5.0, integral: float = 0.0,
+                 max_position_error: float | None = 0.01, max_orientation_error: float | None = 0.1
+                 ) -> None:
         self.model = model
         self.ref = reference
         self.disc = reference.disc
         self.dt = reference.dt
         self.bandwidth = float(bandwidth)
         self.horizon = int(horizon)
-        self.resolver = Resolver(priority)
+        self.integral = float(integral)
+        self.resolver = Resolver(priority, weighted=self.weighted)
         self.posture = Posture(posture if posture is not None else np.array(READY_Q), posture_bandwidth)
         self.command = Command(mode=self.mode)
         self.t0 = 0.0
         self.k = 0
         self.position_error = 0.0
         self.orientation_error = 0.0
-        self.e = np.zeros(6)  # [p_plan − p; φ]
+        # the LQT's error state [e; ev; s] in one buffer (ev: the velocity error of the
+        # double integrator, s: the integral), so that a policy is one matrix product
+        self.xi = np.zeros(18)
+        self.e = self.xi[0:6]  # [p_plan − p; φ]
+        self._e_pos = self.e[:3]
         self.phi = self.e[3:]
         self.nu = np.zeros(6)  # measured task velocity (lag-corrected)
+        self._lag_drift = np.zeros(6)
+        self._cross = np.zeros((3, 2))
         self.task = np.zeros(6)  # the task command: acceleration or velocity [linear; angular]
         self._RRt = np.zeros((3, 3))
         self._skew = np.zeros((3, 3))
         self.preview: OrientationPreview | None = None
+        # the integral state (see the module docstring); gains set by the subclass
+        self.s = self.xi[12:18]
+        self.s_max = np.full(6, np.inf)
+        self._s_min = np.full(6, -np.inf)
+        self.rho = 1.0
+        self.ki = 0.0
+        self.e_max = np.array([max_position_error or 0.01] * 3 + [max_orientation_error or 0.1] * 3)
+        self._de = np.zeros(6)
 
     def set_reference(self, reference: Reference) -> None:
         """Follow another reference (same discretisation), e.g. after settling."""
@@ -73,9 +99,23 @@ class TaskTracker:
     def _on_reference(self) -> None:
         """Hook: precompute what depends on the reference."""
 
-    def start(self, t0: float) -> None:
-        """Sample 0 of the reference is at backend time ``t0`` (s)."""
+    def _set_integral(self, system, K: np.ndarray, kp: float) -> None:
+        """Take k_i, ρ and the clamp from the augmented axis system and its gain K (1, n)."""
+        if not system.integral:
+            return
+        self.ki = float(K[0, -1])
+        self.rho = float(system.A[-1, -1])
+        self.s_max[:] = kp * self.e_max / self.ki
+        self._s_min[:] = -self.s_max
+
+    def start(self, t0: float, integral: np.ndarray | None = None) -> None:
+        """Sample 0 of the reference is at backend time ``t0`` (s). ``integral``: the
+        integral state to start from (the settling tracker's ``s``), else zero."""
         self.t0 = float(t0)
+        if integral is None:
+            self.s[:] = 0.0
+        else:
+            self.s[:] = integral
 
     def sample(self, t: float) -> int:
         """Reference sample for backend time t (clipped to the held end)."""
@@ -89,15 +129,24 @@ class TaskTracker:
         ref = self.ref
         p, R = m.pose()
         e = self.e
-        np.subtract(ref.p[k], p, out=e[:3])
+        np.subtract(ref.p[k], p, out=self._e_pos)
         np.matmul(ref.R[k], R.T, out=self._RRt)
-        e[3:] = _log3(self._RRt)
-        self.position_error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        self.orientation_error = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        self.phi[:] = _log3(self._RRt)
+        ex, ey, ez, wx, wy, wz = e.tolist()
+        self.position_error = math.sqrt(ex * ex + ey * ey + ez * ez)
+        self.orientation_error = math.sqrt(wx * wx + wy * wy + wz * wz)
         np.matmul(m.jacobian(), state.dq, out=self.nu)
         if self.order == 2 and self.disc.semi_implicit:
-            self.nu -= self.disc.lag * m.jdot_qdot()
+            np.multiply(m.jdot_qdot(), self.disc.lag, out=self._lag_drift)
+            self.nu -= self._lag_drift
         self._command(state, k)
+        if self.ki:
+            s = self.s
+            s *= self.rho
+            np.multiply(e, self.dt, out=self._de)
+            s += self._de
+            np.minimum(s, self.s_max, out=s)
+            np.maximum(s, self._s_min, out=s)
         return self.command
 
     def _command(self, state: RobotState, k: int) -> None:
@@ -106,9 +155,12 @@ class TaskTracker:
     def half_phi_cross(self, W: np.ndarray) -> np.ndarray:
         """``½ φ × W`` for the columns of W (3, n): the first-order parallel transport of
         reference angular vectors from the planned to the current orientation's tangent
-        space on S³ is ``w − ½ φ × w`` (see :mod:`.orientation`)."""
+        space on S³ is ``w − ½ φ × w`` (see :mod:`.orientation`). W has one or two columns;
+        the result is a preallocated array, overwritten at the next call."""
         S = self._skew
-        x, y, z = 0.5 * self.e[3], 0.5 * self.e[4], 0.5 * self.e[5]
+        x, y, z = (0.5 * self.phi).tolist()
         S[0, 1], S[0, 2], S[1, 2] = -z, y, -x
         S[1, 0], S[2, 0], S[2, 1] = z, -y, x
-        return S @ W
+        out = self._cross if W.shape[1] == 2 else self._cross[:, :1]
+        np.matmul(S, W, out=out)
+        return out

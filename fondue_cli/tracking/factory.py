@@ -28,7 +28,9 @@ def make_tracker(controller: str, model: PandaModel, reference: Reference, track
         raise ValueError(f"controller must be one of {CONTROLLERS}, not {controller!r}")
     posture = tracking.posture if tracking.posture is not None else q_start
     kw = dict(priority=tracking.priority, bandwidth=tracking.bandwidth, horizon=tracking.horizon,
-              posture=posture)
+              posture=posture, integral=tracking.integral,
+              max_position_error=tracking.max_position_error,
+              max_orientation_error=tracking.max_orientation_error)
     if controller == "mpc":
         kw["q_start"] = q_start
     return TRACKERS[controller](model, reference, **kw)

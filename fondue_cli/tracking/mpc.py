@@ -21,7 +21,9 @@ axis depends on nothing but λ: :class:`HorizonGains` runs it once, before the r
 grid of λ (vectorised over the grid), and the cycle interpolates its first gain
 ``K₀(λⱼ)`` — one 3×3 eigendecomposition and a table look-up instead of H stages of a
 6-state, 7-input recursion (≈ 25 µs each in numpy). The plan is exact, so the horizon's
-defects vanish and the first control is ``v₀ = ūₖ − J̇_Tq̇ + V diag(K₀(λ)) Vᵀ (μ₀ − x₀)``;
+defects vanish and the first control is ``v₀ = ūₖ − J̇_Tq̇ + V diag(K₀(λ)) Vᵀ (μ₀ − x₀)``
+(with integral action each axis carries its integral state too, :mod:`.lqr`, and
+K₀ = [k_p, k_v, k_i] acts on [μ₀ − x₀; s]);
 its torque is then merged with the orientation and posture tasks as in ``osc``
 (:mod:`.priority`: the position torque is fixed, the rest goes to its nullspace).
 
@@ -44,7 +46,8 @@ from .osc import OSCTracker
 
 
 class HorizonGains:
-    """First gains K₀(λ) = [k_p, k_v] of the H-step LQT of one axis, tabulated in ln λ.
+    """First gains K₀(λ) = [k_p, k_v] (with ``integral`` > 0: [k_p, k_v, k_i], the augmented
+    axis of :func:`~.lqr.axis_system`) of the H-step LQT of one axis, tabulated in ln λ.
 
     Args:
         dt, semi_implicit: the axis integrator (:func:`~.lqr.axis_system`).
@@ -54,19 +57,21 @@ class HorizonGains:
     """
 
     def __init__(self, dt: float, semi_implicit: bool, horizon: int, lam_nominal: float,
-                 terminal: str = "dare", span: float = 6.0, step: float = 0.005) -> None:
+                 terminal: str = "dare", span: float = 6.0, step: float = 0.005,
+                 integral: float = 0.0) -> None:
         if horizon < 1:
             raise ValueError("the horizon must be at least 1 step")
         if terminal not in ("dare", "q"):
             raise ValueError("terminal must be 'dare' or 'q'")
-        sysm = axis_system(2, dt, 1.0, semi_implicit)
+        sysm = axis_system(2, dt, 1.0, semi_implicit, integral)
         A, B, Q = sysm.A, sysm.B, sysm.Q
         self.lo = float(np.log(lam_nominal) - span * np.log(10.0))
         self.step = float(step)
         n = int(np.ceil(2 * span * np.log(10.0) / step)) + 1
         lam = np.exp(self.lo + step * np.arange(n))
         R = lam[:, None, None]
-        P = dare(A, B, Q, R) if terminal == "dare" else np.broadcast_to(Q, (n, 2, 2)).copy()
+        ns = A.shape[0]
+        P = dare(A, B, Q, R) if terminal == "dare" else np.broadcast_to(Q, (n, ns, ns)).copy()
         At, Bt = A.T, B.T
         # P_{i} from P_{i+1}, i = H-1 … 1; then K₀ = (BᵀP₁B + R)⁻¹ BᵀP₁A
         for _ in range(horizon - 1):
@@ -75,15 +80,19 @@ class HorizonGains:
             P = Q + At @ P @ A - np.swapaxes(BtP @ A, -1, -2) @ ((BtP @ A) / S)
             P = 0.5 * (P + np.swapaxes(P, -1, -2))
         BtP = Bt @ P
-        K = (BtP @ A) / (BtP @ B + R)  # (n, 1, 2)
+        K = (BtP @ A) / (BtP @ B + R)  # (n, 1, 2), with an integral state (n, 1, 3)
         self.table = np.ascontiguousarray(K[:, 0, :])
         self.n = n
         self.lam = lam
 
     def gains(self, lam: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out (3, 2)`` = K₀ at the three λ (linear in ln λ, clamped to the table)."""
-        x = (np.log(lam) - self.lo) / self.step
-        np.clip(x, 0.0, self.n - 1.000001, out=x)
+        """``out (3, 2)`` (with an integral state (3, 3)) = K₀ at the three λ (linear in
+        ln λ, clamped to the table)."""
+        x = np.log(lam)
+        x -= self.lo
+        x *= 1.0 / self.step
+        np.maximum(x, 0.0, out=x)
+        np.minimum(x, self.n - 1.000001, out=x)
         i = x.astype(np.intp)
         f = (x - i)[:, None]
         t = self.table
@@ -106,8 +115,11 @@ class MPCTracker(OSCTracker):
         # r such that the weakest axis at q0 (largest λ = r / s) has the bandwidth ω
         self.r = lam_nominal * float(np.min(s))
         self.terminal = terminal
-        self.gains = HorizonGains(self.dt, self.disc.semi_implicit, self.horizon, lam_nominal, terminal)
-        self._K = np.zeros((3, 2))
+        self.gains = HorizonGains(self.dt, self.disc.semi_implicit, self.horizon, lam_nominal, terminal,
+                                  integral=self.integral)
+        self._K = np.zeros((3, 3 if self.integral > 0 else 2))
+        self._C = np.zeros_like(self._K)
+        self._VC = np.zeros_like(self._K)
         self._S = np.zeros((3, 3))
         self._rot = np.zeros(3)
         self.lam = np.ones(3)
@@ -121,7 +133,7 @@ class MPCTracker(OSCTracker):
 
     def _gains(self, k: int, e: np.ndarray, ev: np.ndarray, out: np.ndarray) -> None:
         """Orientation rows as in ``osc``; position rows from the H-step LQT in torques:
-        ``v₀ = ū − J̇q̇ + V diag(K₀(λ)) Vᵀ (μ₀ − x₀)``, i.e. ẍ* = v₀ + J̇q̇."""
+        ``v₀ = ū − J̇q̇ + V diag(K₀(λ)) Vᵀ [μ₀ − x₀; s_T]``, i.e. ẍ* = v₀ + J̇q̇."""
         self.resolver.prepare(self.model)  # X = M⁻¹Jᵀ, shared with the torque resolution
         XT = self.resolver.X[:, :3]
         np.matmul(XT.T, XT, out=self._S)
@@ -129,9 +141,17 @@ class MPCTracker(OSCTracker):
         np.maximum(s, 1e-300, out=s)
         np.divide(self.r, s, out=self.lam)
         K = self.gains.gains(self.lam, self._K)
-        self._rot[:] = K[:, 0] * (e[:3] @ V)
-        self._rot += K[:, 1] * (ev[:3] @ V)
+        C = self._C  # columns [μ₀ − x₀; s] of the position rows, then in V's axes
+        C[:, 0] = e[:3]
+        C[:, 1] = ev[:3]
+        if self.ki:
+            C[:, 2] = self.s[:3]
+        np.matmul(V.T, C, out=self._VC)
+        self._VC *= K
+        np.sum(self._VC, axis=1, out=self._rot)
         np.matmul(V, self._rot, out=out[:3])
         np.multiply(e[3:], self.kp, out=out[3:])
         out[3:] += self.kv * ev[3:]
+        if self.ki:
+            out[3:] += self.ki * self.s[3:]
         out += self.ff[k]

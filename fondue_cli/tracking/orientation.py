@@ -117,7 +117,8 @@ def defects(system: AxisSystem, mu: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``cⱼ = A μⱼ + B uⱼ − μⱼ₊₁`` per axis (…, H, order, 3) from μ (…, H+1, 3·order)."""
     order = system.order
     m = mu.reshape(mu.shape[:-1] + (order, 3))
-    A, B = system.A, system.B[:, 0]
+    A, B = system.plant()
+    B = B[:, 0]
     nxt = np.einsum("ab,...jbc->...jac", A, m[..., :-1, :, :])
     nxt = nxt + B[:, None] * u[..., :-1, None, :]
     return nxt - m[..., 1:, :, :]
@@ -132,7 +133,8 @@ class OrientationPreview:
 
     def __init__(self, ref: Reference, system: AxisSystem, horizon: int, block: int = 2048) -> None:
         self.horizon = int(horizon)
-        self.ell = preview_weights(system, self.horizon)[:, 0, :]  # (H, order)
+        # (H, order): with an integral state its defect is 0 (see preview_weights)
+        self.ell = np.ascontiguousarray(preview_weights(system, self.horizon)[:, 0, :system.order])
         total = ref.n + ref.pad
         f = np.zeros((total, 3))
         order = system.order

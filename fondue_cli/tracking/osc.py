@@ -3,10 +3,11 @@
 Position: the double-integrator DP LQT of 2.2.2 per axis (:mod:`.lqr`), whose converged
 policy with the plan's own control as feedforward is::
 
-    ẍ* = ūₖ + k_p (pₖ − p) + k_v (wₖ − ν_T)
+    ẍ* = ūₖ + k_p (pₖ − p) + k_v (wₖ − ν_T) + k_i s_T
 
-(ū, w, ν per :class:`~.reference.Discretization`). Orientation: the LQT/MPC on S³ of
-:mod:`.orientation`, ``ẇ* = ũₖ + k_p φ + k_v (w̃ₖ − ν_R) + f_k``, φ = log(R_plan Rᵀ), with
+(ū, w, ν per :class:`~.reference.Discretization`; s the integral state of :mod:`.base`,
+absent when ``integral`` = 0). Orientation: the LQT/MPC on S³ of :mod:`.orientation`,
+``ẇ* = ũₖ + k_p φ + k_v (w̃ₖ − ν_R) + k_i s_R + f_k``, φ = log(R_plan Rᵀ), with
 the reference's angular velocity and acceleration transported to the current orientation
 and f_k the horizon's defect term. The torque is ``τ = Jᵀ(Λ [ẍ*; ẇ*] + μ + p) + Nᵀ(M q̈₀ + h)``
 with the true Λ (2.1.3) and the posture q̈₀ in the nullspace (:mod:`.priority`,
@@ -33,10 +34,15 @@ class OSCTracker(TaskTracker):
 
     def __init__(self, model, reference, **kw) -> None:
         super().__init__(model, reference, **kw)
-        self.system = axis_system(2, self.dt, self.bandwidth, self.disc.semi_implicit)
+        self.system = axis_system(2, self.dt, self.bandwidth, self.disc.semi_implicit, self.integral)
         K, _ = stationary_gain(self.system)
         self.kp, self.kv = float(K[0, 0]), float(K[0, 1])
-        self._ev = np.zeros(6)
+        self._set_integral(self.system, K, self.kp)
+        self._ev = self.xi[6:12]
+        # the policy's gains on [e; ev; s]: G = [k_p I, k_v I, k_i I] (6×18)
+        self.G = np.hstack([self.kp * np.eye(6), self.kv * np.eye(6), self.ki * np.eye(6)])
+        self._ev_R = self._ev[3:]
+        self._a_R = self.task[3:]
         self._on_reference()
 
     def _on_reference(self) -> None:
@@ -48,18 +54,18 @@ class OSCTracker(TaskTracker):
         self.ang = np.ascontiguousarray(np.stack([ref.w_ref, ref.dw_ff], axis=2))  # (n, 3, 2)
 
     def _gains(self, k: int, e: np.ndarray, ev: np.ndarray, out: np.ndarray) -> None:
-        """``out = ff + k_p e + k_v ev`` (6): the LQT's policy (mpc changes the position rows)."""
-        np.multiply(e, self.kp, out=out)
-        out += self.kv * ev
+        """``out = ff + k_p e + k_v ev + k_i s`` (6): the LQT's policy (mpc changes the
+        position rows)."""
+        np.matmul(self.G, self.xi, out=out)  # e, ev are self.xi's views
         out += self.ff[k]
 
     def _command(self, state: RobotState, k: int) -> None:
         ev = self._ev
         np.subtract(self.vel[k], self.nu, out=ev)
         T = self.half_phi_cross(self.ang[k])  # ½ φ × [w_ref, ũ]
-        ev[3:] -= T[:, 0]
+        self._ev_R -= T[:, 0]
         a = self.task
         self._gains(k, self.e, ev, a)
-        a[3:] -= T[:, 1]
+        self._a_R -= T[:, 1]
         ddq0 = self.posture.acceleration(state.q, state.dq)
         self.resolver.torque(self.model, a, ddq0, self.command.tau)

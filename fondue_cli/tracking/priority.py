@@ -3,7 +3,10 @@
 The task is ``[ẍ; ẇ] = J q̈ + J̇ q̇ = a*`` (accelerations, torque control) or
 ``[ẋ; w] = J q̇ = v*`` (velocities), J the 6×7 tool Jacobian with the position rows J_T first
 and the orientation rows J_R last, plus a posture term x₀ (q̈₀ or q̇₀) in what is left.
-Everything is weighted by the mass matrix, as the thesis's pseudo-inverse (W = M, 2.1.2).
+Torques are resolved with the mass matrix as the weight, as the thesis's pseudo-inverse
+(W = M, 2.1.2: the dynamically consistent J⁺); velocities (``weighted=False``, the ``ik``
+tracker) with W = I, the plain damped J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹, whose nullspace projector is
+orthogonal: the posture then always descends ‖q_stable − q‖ (see :mod:`.ik` for why). Below, M stands for the weight W of the resolution.
 
 Priority (3.2.3) ``position``: the orientation acts only in the nullspace of the position
 task, the posture in the nullspace of both. With ``r = a* − J̇q̇`` (or v*), J₁ the primary
@@ -40,10 +43,12 @@ from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
 from scipy.linalg.lapack import dtrtri as _trtri
 
-from fondue_cli.robot.model import Damping, PandaModel, damped_inverse
+from fondue_cli.robot.model import Damping, PandaModel, damped_inverse, weighted_pinv
 
 PRIORITIES = ("position", "orientation", "none")
 
+_EYE7 = np.eye(7)
+_EYE7.flags.writeable = False
 _T = slice(0, 3)
 _R = slice(3, 6)
 
@@ -74,43 +79,53 @@ class Resolver:
 
     Args:
         priority: ``position`` | ``orientation`` | ``none`` (see the module docstring).
+        weighted: W = M (True) or W = I (False) in the pseudo-inverses.
     """
 
-    def __init__(self, priority: str = "position") -> None:
+    def __init__(self, priority: str = "position", weighted: bool = True) -> None:
         if priority not in PRIORITIES:
             raise ValueError(f"priority must be one of {PRIORITIES}, not {priority!r}")
         self.priority = priority
+        self.weighted = bool(weighted)
         self.r = np.zeros(6)
         self.y = np.zeros(7)
+        self._r6 = np.zeros(6)
+        self._t7 = np.zeros(7)
         self.stacked = True  # whether the last cycle used the undamped stacked solution
         self.prepared = False
         self.ok = False
         self.X = np.zeros((7, 6))
         self.cA = None
+        self._A = np.zeros((6, 6), order="F")
 
     def prepare(self, model: PandaModel) -> bool:
-        """Factorise the cycle's M and A = J M⁻¹ Jᵀ (after ``model.update``); sets ``X = M⁻¹Jᵀ``
-        (7×6) and returns whether the undamped stacked solution applies (see the module
-        docstring). Called by :meth:`torque` / :meth:`velocity` unless already done."""
+        """Factorise the cycle's M and A = J M⁻¹ Jᵀ (after ``model.update``; W = I: A = J Jᵀ);
+        sets ``X = M⁻¹Jᵀ`` (7×6; W = I: Jᵀ) and returns whether the undamped stacked solution
+        applies (see the module docstring). Called by :meth:`torque` / :meth:`velocity`
+        unless already done."""
         self.prepared = True
         self.ok = False
         J = model.jacobian()
-        cM, info = _potrf(model.mass_matrix())
-        if info != 0:
-            self.X = model.mass_matrix_inverse() @ J.T
-            return False
-        self.X, info = _potrs(cM, J.T)
+        if self.weighted:
+            cM, info = _potrf(model.mass_matrix())
+            if info != 0:
+                self.X = model.mass_matrix_inverse() @ J.T
+                return False
+            self.X, info = _potrs(cM, J.T)
+        else:
+            self.X = J.T
         if self.priority == "none":
             return False
-        cA, info = _potrf(J @ self.X)
+        np.matmul(J, self.X, out=self._A)
+        cA, info = _potrf(self._A, overwrite_a=1)
         if info != 0:
             return False
         damping = model.damping
         if isinstance(damping, Damping):
             if damping.threshold > 0.0:
                 inv, info = _trtri(cA)
-                flat = inv.ravel()
-                if info != 0 or float(flat @ flat) * damping.threshold ** 2 >= 1.0:
+                inv = inv.reshape(36)
+                if info != 0 or float(inv @ inv) * damping.threshold ** 2 >= 1.0:
                     return False
         elif float(damping) > 0.0:
             return False  # a constant damping: always the damped path
@@ -123,13 +138,14 @@ class Resolver:
         J = model.jacobian()
         r = self.r
         np.subtract(a, model.jdot_qdot(), out=r)
-        r -= J @ ddq0
+        np.matmul(J, ddq0, out=self._r6)
+        r -= self._r6
         if not self.prepared:
             self.prepare(model)
         self.prepared = False
         if self.ok:
             self.stacked = True
-            np.matmul(J.T, _potrs(self.cA, r)[0], out=out)
+            np.matmul(J.T, _potrs(self.cA, r, overwrite_b=1)[0], out=out)
         elif self.priority == "none":
             self.stacked = True
             np.matmul(J.T, model.task_inertia() @ r, out=out)
@@ -140,7 +156,8 @@ class Resolver:
             np.matmul(model.mass_matrix(), ddq, out=out)
             out += model.nonlinear_effects()
             return
-        out += model.mass_matrix() @ ddq0
+        np.matmul(model.mass_matrix(), ddq0, out=self._t7)
+        out += self._t7
         out += model.nonlinear_effects()
 
     def velocity(self, model: PandaModel, v: np.ndarray, dq0: np.ndarray, out: np.ndarray) -> None:
@@ -154,12 +171,14 @@ class Resolver:
         self.prepared = False
         if self.ok:
             self.stacked = True
-            np.matmul(self.X, _potrs(self.cA, r)[0], out=out)
+            np.matmul(self.X, _potrs(self.cA, r, overwrite_b=1)[0], out=out)
         elif self.priority == "none":
             self.stacked = True
-            np.matmul(model.weighted_pinv(), r, out=out)
+            Jp = model.weighted_pinv() if self.weighted else weighted_pinv(J, damping=model.damping)
+            np.matmul(Jp, r, out=out)
         else:
             self.stacked = False
-            out[:] = hierarchical(J, model.mass_matrix_inverse(), v, dq0, self.priority, model.damping)
+            W_inv = model.mass_matrix_inverse() if self.weighted else _EYE7
+            out[:] = hierarchical(J, W_inv, v, dq0, self.priority, model.damping)
             return
         out += dq0

@@ -79,12 +79,47 @@ class Guard:
         self.value = 0.0
         self.bound = 0.0
         self._clipped = np.zeros(7)
+        # the cycle's checks as three scaled maxima (one of them > 1, or NaN, is a finding):
+        # |q − q_mid| / q_half, |q̇| / q̇_stop, |u| / u_max
+        self._q_mid = 0.5 * (self.q_hi + self.q_lo)
+        self._q_inv_half = 2.0 / (self.q_hi - self.q_lo)
+        self._dq_inv = 1.0 / self.dq_stop
+        self._u_inv = 1.0 / self.cmd_max
+        self._neg_cmd_max = -self.cmd_max
+        self._x = np.zeros(7)
+        self._pe_max = math.inf if max_position_error is None else float(max_position_error)
+        self._oe_max = math.inf if max_orientation_error is None else float(max_orientation_error)
 
     def check(self, state: RobotState, command: Command, position_error: float = 0.0,
               orientation_error: float = 0.0) -> int:
-        """Check the cycle, saturate ``command`` in place; returns :data:`OK` or a stop code."""
+        """Check the cycle, saturate ``command`` in place; returns :data:`OK` or a stop code.
+
+        In order: NaN anywhere, a position limit, the measured velocity limit, the tracking
+        error bounds, then the command's limit (saturation). Each limit test is one scaled
+        maximum, ``max |x − c| / r ≤ 1``, which is also false for a NaN.
+        """
         q, dq = state.q, state.dq
         u = command.tau if self.mode == TORQUE else command.dq
+        x = self._x
+        np.subtract(q, self._q_mid, out=x)
+        np.abs(x, out=x)
+        x *= self._q_inv_half
+        q_ok = x.max() <= 1.0
+        np.abs(dq, out=x)
+        x *= self._dq_inv
+        dq_ok = x.max() <= 1.0
+        np.abs(u, out=x)
+        x *= self._u_inv
+        u_max = x.max()
+        if not (q_ok and dq_ok and u_max <= 1.0 and position_error <= self._pe_max
+                and orientation_error <= self._oe_max):
+            return self._finding(q, dq, u, position_error, orientation_error, u_max)
+        self.saturated_for = 0
+        return OK
+
+    def _finding(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray, position_error: float,
+                 orientation_error: float, u_max: float) -> int:
+        """The slow path of :meth:`check`: which finding, and the saturation."""
         if not (math.isfinite(float(q.sum() + dq.sum())) and math.isfinite(float(u.sum()))
                 and math.isfinite(position_error) and math.isfinite(orientation_error)):
             return self._stop(NAN, -1, math.nan, 0.0)
@@ -94,22 +129,23 @@ class Guard:
         if (np.abs(dq) > self.dq_stop).any():
             j = int(np.argmax(np.abs(dq) / self.dq_max))
             return self._stop(VELOCITY_LIMIT, j, float(dq[j]), float(self.dq_max[j]))
-        if self.max_position_error is not None and position_error > self.max_position_error:
+        if position_error > self._pe_max:
             return self._stop(POSITION_ERROR, -1, position_error, self.max_position_error)
-        if self.max_orientation_error is not None and orientation_error > self.max_orientation_error:
+        if orientation_error > self._oe_max:
             return self._stop(ORIENTATION_ERROR, -1, orientation_error, self.max_orientation_error)
-        np.clip(u, -self.cmd_max, self.cmd_max, out=self._clipped)
-        if (self._clipped != u).any():
-            self.saturated_for += 1
-            self.saturated_cycles_total += 1
-            if self.saturated_for >= self.saturation_cycles:
-                j = int(np.argmax(np.abs(u) / self.cmd_max))
-                value = float(u[j])
-                u[:] = self._clipped
-                return self._stop(SATURATION, j, value, float(self.cmd_max[j]))
-            u[:] = self._clipped
-        else:
+        if u_max <= 1.0:
             self.saturated_for = 0
+            return OK
+        np.minimum(u, self.cmd_max, out=self._clipped)
+        np.maximum(self._clipped, self._neg_cmd_max, out=self._clipped)
+        self.saturated_for += 1
+        self.saturated_cycles_total += 1
+        if self.saturated_for >= self.saturation_cycles:
+            j = int(np.argmax(np.abs(u) / self.cmd_max))
+            value = float(u[j])
+            u[:] = self._clipped
+            return self._stop(SATURATION, j, value, float(self.cmd_max[j]))
+        u[:] = self._clipped
         return OK
 
     def _stop(self, code: int, joint: int, value: float, bound: float) -> int:
