@@ -119,6 +119,7 @@ steps:
       constraints:
         - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.08}
         - {type: approach, arm: right, at: 0.7, axis: [-1, 0, 0], distance: 0.10}
+        - {type: separation, arms: [left, right], distance: 0.25}   # the hands never close
   - name: hold the pot
     gripper: {arm: left, grasp: caquelon.handle}
   - name: take the spatula
@@ -127,9 +128,11 @@ steps:
     move:
       duration: 3.0
       arms:
+        left: {goal: here}                    # holds the pot
         right: {goal: {relative_to: caquelon.opening, position: [0.0, 0.0, 0.14]}}
       constraints:
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.2, during: [0.0, 0.6]}
+        - {type: separation, arms: [left, right], distance: 0.12}
   - name: stir until the cheese has melted
     repeat:
       until: "pot_temperature >= 73"

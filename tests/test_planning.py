@@ -278,3 +278,24 @@ constraints:
     plan = plan_task(load_task_text(text, "ov.yaml"))
     (r,) = plan.constraints
     assert r.type == "orientation_via" and r.t == 1.0 and r.satisfied and r.residual < 1e-9
+
+
+def test_separation_keeps_two_arms_apart():
+    """Two tools whose straight paths cross keep 0.2 m apart with a separation constraint."""
+    text = """fondue: 1
+duration: 3.0
+arms:
+  a: {base: {position: [0, 0.35, 0]}, start: {position: [0.45, 0.10, 0.30]}, goal: {position: [0.45, -0.10, 0.30]}}
+  b: {base: {position: [0, -0.35, 0]}, start: {position: [0.55, -0.10, 0.30]}, goal: {position: [0.55, 0.10, 0.30]}}
+constraints:
+  - {type: separation, arms: [a, b], distance: 0.2}
+"""
+    plan = plan_task(load_task_text(text, "sep.yaml"))
+    pa, pb = plan.arms["a"].samples.position, plan.arms["b"].samples.position
+    assert np.linalg.norm(pa - pb, axis=1).min() >= 0.2 - 1e-9
+    (r,) = plan.constraints
+    assert r.type == "separation" and r.satisfied and r.details["min_distance"] >= 0.2 - 1e-9
+    free = plan_task(load_task_text(text.replace("type: separation", "type: meet, at: 0.0, offset: [-0.1, 0.2, 0.0]")
+                                    .replace(", distance: 0.2", ""), "free.yaml"))
+    fa, fb = free.arms["a"].samples.position, free.arms["b"].samples.position
+    assert np.linalg.norm(fa - fb, axis=1).min() < 0.15  # without it the tools pass within 0.1 m

@@ -226,3 +226,23 @@ def _orthonormal_complement(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(a, e1)
     return e1, e2
+
+
+def separation_rows(comp: "Compiler", c: m.Separation, pa: np.ndarray, pb: np.ndarray) -> Block:
+    """Tangent half-spaces n_s . (p_a,s - p_b,s) >= distance at every sample of the window.
+
+    n_s is the unit vector from b's tool to a's at the current plan's samples (pa, pb:
+    (N, 3)); like keep_out's tangent planes (:meth:`Compiler.keep_out`), each lies inside the
+    non-convex set ||p_a - p_b|| >= distance, so every sequential convex step keeps it.
+    """
+    s = comp._window_samples(c.window)
+    d = pa[s] - pb[s]
+    dist = np.linalg.norm(d, axis=1)
+    n = np.empty_like(d)
+    ok = dist > 1e-9
+    n[ok] = d[ok] / dist[ok, None]
+    n[~ok] = np.array([0.0, 1.0, 0.0])
+    Sa = comp._S(c.arm_a, s, "position")
+    Sb = comp._S(c.arm_b, s, "position")
+    C = per_sample_rows(Sa - Sb, n)
+    return comp._block(constraint_item(c), "ge", C, np.full(s.size, c.distance), s * comp.tl.dt)

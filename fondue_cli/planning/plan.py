@@ -21,6 +21,7 @@ from fondue_cli.planning.report import (
     evaluate_blocks,
     item_report,
     keep_out_details,
+    separation_details,
 )
 from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.upsample import knot_velocity, upsample
@@ -166,6 +167,9 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
             if isinstance(c, m.KeepOut):
                 s = arms[c.arm].samples
                 extra = keep_out_details(c, s.t, s.position, g.keep_out_steps)
+            elif isinstance(c, m.Separation):
+                sa, sb = arms[c.arm_a].samples, arms[c.arm_b].samples
+                extra = separation_details(c, sa.t, sa.position, sb.position, g.keep_out_steps)
             elif isinstance(c, m.Approach):
                 s = arms[c.arm].samples
                 extra = approach_details(c, task.arms[c.arm].goal.position, s.t, s.position)

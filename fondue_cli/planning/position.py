@@ -29,7 +29,7 @@ from fondue_cli.lqt.problem import Layout, LQTProblem, Rows
 from fondue_cli.lqt.qp import QP, QPResult, solve
 from fondue_cli.lqt.sparse_qp import build_sparse, dynamics_rows, variable_scale
 from fondue_cli.lqt.systems import integrator
-from fondue_cli.planning.constraints import Block, Compiler, Item
+from fondue_cli.planning.constraints import Block, Compiler, Item, separation_rows
 from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.upsample import upsample
 from fondue_cli.task import model as m
@@ -142,7 +142,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan
     for c in task.constraints:
         if not set(c.arms) <= set(arms):
             continue
-        if isinstance(c, m.KeepOut):
+        if isinstance(c, (m.KeepOut, m.Separation)):
             keep_outs.append(c)
         elif isinstance(c, m.OrientationVia):
             continue  # orientation is planned separately
@@ -161,8 +161,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan
         while True:
             t0 = time.perf_counter()
             x, u = L.split(z)
-            ko = [comp.keep_out(c, upsample(tl, x[arms.index(c.arm)], u[arms.index(c.arm)])[0])
-                  for c in keep_outs]
+            ko = _linearised(comp, tl, keep_outs, x, u, arms)
             build = time.perf_counter() - t0
             if steps >= KEEP_OUT_MAX_STEPS:
                 break
@@ -177,10 +176,29 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan
             if change < KEEP_OUT_TOLERANCE:
                 break
         x, u = L.split(z)
-        blocks = fixed + [comp.keep_out(c, upsample(tl, x[arms.index(c.arm)], u[arms.index(c.arm)])[0])
-                          for c in keep_outs]
+        blocks = fixed + _linearised(comp, tl, keep_outs, x, u, arms)
     x, u = L.split(z)
     return GroupPlan(arms, tl, L, x.copy(), u.copy(), z, blocks, stats, steps, history)
+
+
+def _linearised(comp: Compiler, tl: Timeline, cs: list, x: np.ndarray, u: np.ndarray,
+                arms: list[str]) -> list[Block]:
+    """The non-convex constraints' tangent half-spaces at the current plan (x, u)."""
+    positions = {}
+
+    def p(name: str) -> np.ndarray:
+        if name not in positions:
+            i = arms.index(name)
+            positions[name] = upsample(tl, x[i], u[i])[0]
+        return positions[name]
+
+    out = []
+    for c in cs:
+        if isinstance(c, m.KeepOut):
+            out.append(comp.keep_out(c, p(c.arm)))
+        else:
+            out.append(separation_rows(comp, c, p(c.arm_a), p(c.arm_b)))
+    return out
 
 
 def _start_state(arm: m.Arm, order: int) -> np.ndarray:

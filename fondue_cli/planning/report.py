@@ -124,3 +124,12 @@ def approach_details(c: m.Approach, goal: np.ndarray, t: np.ndarray, positions: 
     d = positions[sel] - goal
     off = d - np.outer(d @ c.axis, c.axis)
     return {"max_off_line_m": float(np.max(np.linalg.norm(off, axis=1)))}
+
+
+def separation_details(c: m.Separation, t: np.ndarray, pa: np.ndarray, pb: np.ndarray, steps: int) -> dict:
+    """True distance between the two tools over the window's samples."""
+    sel = (t >= c.window.t0 - 1e-12) & (t <= c.window.t1 + 1e-12)
+    d = np.linalg.norm(pa[sel] - pb[sel], axis=1)
+    i = int(np.argmin(d))
+    return {"residual": max(0.0, c.distance - float(d[i])), "margin": float(d[i]) - c.distance,
+            "worst_t": float(t[sel][i]), "min_distance": float(d[i]), "steps": steps}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,10 +44,11 @@ CONSTRAINT_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "box": ((), WINDOW_KEYS + ("position_min", "position_max", "speed_max")),
     "meet": ((), TIME_KEYS + ("offset", "velocity")),
     "keep_out": (("center", "radius"), WINDOW_KEYS + ("relative_to",)),
+    "separation": (("distance",), WINDOW_KEYS),
     "orientation_via": (("orientation",), TIME_KEYS),
     "linear": (("terms", "sense", "rhs"), ()),
 }
-TWO_ARM_TYPES = ("meet",)
+TWO_ARM_TYPES = ("meet", "separation")
 MULTI_ARM_TYPES = ("linear",)
 
 
@@ -412,6 +414,8 @@ class _TaskBuilder:
         hp, hq = home_pose(base_p, base_q)
         home = m.Pose(hp, hq, np.zeros(3), np.zeros(3), am.mark, None, "home")
         start = self._pose(am.get("start"), f"{what}.start", home, goal=False) if "start" in am else None
+        if start is not None and start.orientation is None:  # a start without one: as at home
+            start = dataclasses.replace(start, orientation=home.orientation)
         goal = self._pose(am.get("goal"), f"{what}.goal", home, goal=True)
         if ("start" in am and start is None) or goal is None or robot is None:
             return None
@@ -444,10 +448,15 @@ class _TaskBuilder:
 
         hp, hq = home_pose(base_p, base_q)
         home = m.Pose(hp, hq, np.zeros(3), np.zeros(3), am.mark, None, "home")
-        goal = self._pose(am.get("goal"), f"{what}.goal", home, goal=True)
+        start = ctx.starts.get(name)
+        gnode = am.get("goal")
+        if isinstance(gnode, YScalar) and gnode.value == "here":  # hold still during this motion
+            here = start if start is not None else home
+            return m.Arm(name, "panda", base_p, base_q, home, start,
+                         dataclasses.replace(here, mark=gnode.mark, kind="pose"), key_mark)
+        goal = self._pose(gnode, f"{what}.goal", home, goal=True)
         if goal is None:
             return None
-        start = ctx.starts.get(name)
         return m.Arm(name, "panda", base_p, base_q, home, start, goal, key_mark)
 
     # -- times -----------------------------------------------------------------------------
@@ -720,6 +729,30 @@ class _TaskBuilder:
             c = rel.position + quat.to_matrix(rel.orientation) @ c
         return m.KeepOut(**base, arm=arm, center=c, radius=rad, window=win)
 
+    def _two_arms(self, cm: YMap, what: str) -> list[str] | None:
+        r = self.r
+        seq = r.sequence(cm.get("arms"), f"{what}.arms")
+        if seq is None:
+            return None
+        if len(seq) != 2:
+            r.error(f"{what}.arms must name two arms, not {len(seq)}", seq, "e.g. arms: [left, right]")
+            return None
+        names = [self._arm_name(item, f"{what}.arms", None) for item in seq]
+        if None in names:
+            return None
+        if names[0] == names[1]:
+            r.error(f"{what}.arms names '{names[0]}' twice", seq, "it relates two different arms")
+            return None
+        return names
+
+    def _c_separation(self, cm: YMap, what, arm, base, arms, system):
+        names = self._two_arms(cm, what)
+        d = self.r.number(cm.get("distance"), f"{what}.distance", positive=True, unit="m")
+        win = self._window(cm, what)
+        if names is None or d is None or win is None:
+            return None
+        return m.Separation(**base, arm_a=names[0], arm_b=names[1], distance=d, window=win)
+
     def _c_orientation_via(self, cm: YMap, what, arm, base, arms, system):
         t = self._time(cm, what)
         q = self._orientation(cm.get("orientation"), f"{what}.orientation")
@@ -778,8 +811,16 @@ class _TaskBuilder:
         return m.Linear(**base, terms=tuple(terms), sense=sense, rhs=rhs)
 
     def _check_keep_out_ends(self, arms: dict[str, m.Arm], constraints: list[m.Constraint]) -> None:
-        """A keep-out sphere that holds at the start or the end must not contain that state."""
+        """A keep-out sphere (or a separation) that holds at the start or the end must hold there."""
         for c in constraints:
+            if isinstance(c, m.Separation) and c.arm_a in arms and c.arm_b in arms and self.K is not None:
+                for label, k, pa, pb in (("start", 0, arms[c.arm_a].planned_start, arms[c.arm_b].planned_start),
+                                         ("goal", self.K - 1, arms[c.arm_a].goal, arms[c.arm_b].goal)):
+                    d = float(np.linalg.norm(pa.position - pb.position))
+                    if c.window.k0 <= k <= c.window.k1 and d < c.distance:
+                        self.r.error(f"{c.describe()}: at the {label} the arms' tools are {d:.3f} m apart, "
+                                     f"closer than {c.distance:g} m", c.mark,
+                                     "move the poses apart or shorten the window")
             if not isinstance(c, m.KeepOut) or c.arm not in arms or self.K is None:
                 continue
             arm = arms[c.arm]

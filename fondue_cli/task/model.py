@@ -194,6 +194,22 @@ class KeepOut(Constraint):
 
 
 @dataclass(frozen=True)
+class Separation(Constraint):
+    """||position_a - position_b|| >= distance over the window (non-convex, like keep_out):
+    two arms' tools never closer than ``distance`` (fondue's addition to the format)."""
+
+    arm_a: str = ""
+    arm_b: str = ""
+    distance: float = 0.0
+    window: Window | None = None
+    type = "separation"
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        return (self.arm_a, self.arm_b)
+
+
+@dataclass(frozen=True)
 class OrientationVia(Constraint):
     """The orientation of ``arm`` at knot k equals ``orientation`` ([w, x, y, z])."""
 
