@@ -21,7 +21,6 @@ from fondue_cli.errors import Diagnostics, FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.recipe.world import RecipeWorld
-from fondue_cli.robot.panda import READY_Q
 from fondue_cli.run.loop import RunResult, arm_models, run_plan
 from fondue_cli.run.record import Event
 from fondue_cli.task import model as m
@@ -169,10 +168,6 @@ class RecipeRunner:
         if task is None:
             return False, "; ".join(d.message for d in diags.items[:3]), None
         task = _with_every_arm(task, starts, self.recipe.scene.bases)
-        if task.tracking.posture is None:
-            # over a chain of motions the nullspace drifts unless every motion pulls towards
-            # one stable posture: the ready configuration (thesis 4.2.4, q_stable)
-            task = dataclasses.replace(task, tracking=dataclasses.replace(task.tracking, posture=READY_Q.copy()))
         try:
             plan = plan_task(task)
         except FondueError as err:

@@ -20,7 +20,7 @@ objects:
       - {shape: {box: {size: [0.03, 0.12, 0.02]}}, position: [0.0, 0.15, 0.03]}
     mass: 1.5
     frames:
-      handle: {position: [0.0, 0.17, 0.03], orientation: {rpy_deg: [180, 0, 90]}}  # from above, across
+      handle: {position: [0.0, 0.17, 0.03], orientation: {rpy_deg: [180, 0, -90]}}  # from above, across
       opening: {position: [0.0, 0.0, 0.05]}
   probe:                                      # the PT1000, clipped on the pot's rim
     position: [0.55, -0.085, 0.15]

@@ -1,0 +1,37 @@
+"""`fondue sweep RECIPE --perturb N`: the same recipe on N perturbed kitchens, and its success rate."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.command("sweep")
+@click.argument("recipe_file", metavar="RECIPE", type=click.Path(dir_okay=False))
+@click.option("--perturb", "n", type=click.IntRange(1, 1000), default=5, show_default=True,
+              help="How many perturbed scenes to run.")
+@click.option("--seed", type=int, default=0, show_default=True, help="The first perturbation's seed.")
+@click.option("--controller", type=click.Choice(["ik", "osc", "mpc"]), default=None)
+@click.option("--report", "report_file", type=click.Path(dir_okay=False), help="Write the sweep report (JSON).")
+def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_file: str | None) -> None:
+    """Run RECIPE, unedited, on N seeded perturbations of its scene: objects moved on the
+    table, a bigger pot, a taller bottle. Prints each outcome and the success rate."""
+    from fondue_cli.recipe.sweep import sweep as run_sweep
+    from fondue_cli.task.recipe import load_recipe
+
+    recipe = load_recipe(recipe_file)
+
+    def progress(i: int, run: dict) -> None:
+        status = "ok  " if run["ok"] else "FAIL"
+        click.echo(f"{status} seed {run['seed']}: {run['perturbation']}")
+        if not run["ok"]:
+            click.echo(f"       {run['reason']}")
+
+    report = run_sweep(recipe, n, seed, controller, progress)
+    click.echo(f"success rate {report['success_rate'] * 100:.0f} % ({report['succeeded']} of {n})")
+    for reason, count in report["failures"].items():
+        click.echo(f"  {count} failed at {reason}")
+    if report_file:
+        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")

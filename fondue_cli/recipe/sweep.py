@@ -1,0 +1,139 @@
+"""`fondue sweep RECIPE --perturb N`: the thesis's claim as a measurement.
+
+"Allow robots to understand the goal of their task and not actions that lead to it": a
+recipe whose goals are written relative to the objects must still work when the kitchen is
+not the one it was written for. Each of N seeded perturbations changes the scene — every
+movable object shifted on the table (with its ``NAME_place`` marker and whatever fixed
+object stands within its footprint, e.g. the burner under the pot and the probe on it), the
+pot swapped for a bigger one, the bottle for a taller one — and runs the unedited recipe.
+The sweep reports the success rate and why the failures failed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from fondue_cli.task.scene import ObjectSpec, Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """What one sweep run changed: shifts (m) per object, and swapped objects' scale factors."""
+
+    seed: int
+    shifts: dict[str, tuple[float, float]]
+    scaled: dict[str, float]
+
+    def describe(self) -> str:
+        parts = [f"{n} moved {math.hypot(*d) * 100:.1f} cm" for n, d in self.shifts.items()]
+        parts += [f"{n} {'bigger' if s > 1 else 'smaller'} x{s:.2f}" for n, s in self.scaled.items()]
+        return ", ".join(parts) or "the scene as written"
+
+
+def _radius(obj: ObjectSpec) -> float:
+    s = obj.shape or {}
+    if s.get("type") == "box":
+        return 0.5 * float(np.hypot(*s["size"][:2]))
+    return float(s.get("radius", 0.0))
+
+
+def _group(scene: Scene, name: str) -> list[str]:
+    """An object, its place marker and the fixed objects within its footprint."""
+    obj = scene.objects[name]
+    out = [name]
+    if f"{name}_place" in scene.objects:
+        out.append(f"{name}_place")
+    r = _radius(obj) + 0.02
+    for other in scene.objects.values():
+        if other.name in out or other.mass > 0 or other.name.endswith("_place"):
+            continue
+        if float(np.hypot(*(other.position[:2] - obj.position[:2]))) <= r:
+            out.append(other.name)
+    return out
+
+
+def _shift(obj: ObjectSpec, d: np.ndarray) -> ObjectSpec:
+    return dataclasses.replace(obj, position=obj.position + np.array([d[0], d[1], 0.0]))
+
+
+def _scale(obj: ObjectSpec, k_radius: float, k_height: float) -> ObjectSpec:
+    """A bigger (or taller) one: the shape scaled, frames and parts moved with the surface;
+    the bottom stays on what it stands on."""
+    s = dict(obj.shape)
+    h0 = float(s.get("height", 0.0))
+    if "radius" in s:
+        s["radius"] = float(s["radius"]) * k_radius
+    if "height" in s:
+        s["height"] = h0 * k_height
+    lift = 0.5 * h0 * (k_height - 1.0)  # keep the bottom where it was
+    scale = np.array([k_radius, k_radius, k_height])
+    frames = {n: (p * scale, q) for n, (p, q) in obj.frames.items()}
+    parts = tuple((shape, p * scale, q) for shape, p, q in obj.parts)
+    return dataclasses.replace(obj, shape=s, frames=frames, parts=parts,
+                               position=obj.position + np.array([0.0, 0.0, lift]))
+
+
+def perturb(scene: Scene, seed: int, shift_m: float = 0.04, pot: str = "caquelon",
+            bottle: str = "wine_bottle") -> tuple[Scene, Perturbation]:
+    """One random variation of ``scene`` (seeded: the same seed gives the same kitchen)."""
+    rng = np.random.default_rng(seed)
+    objects = dict(scene.objects)
+    shifts: dict[str, tuple[float, float]] = {}
+    scaled: dict[str, float] = {}
+    if pot in objects and rng.random() < 0.5:
+        k = float(rng.uniform(1.1, 1.3))
+        objects[pot] = _scale(objects[pot], k, float(rng.uniform(1.0, 1.2)))
+        scaled[pot] = k
+    if bottle in objects and rng.random() < 0.5:
+        k = float(rng.uniform(1.15, 1.35))
+        objects[bottle] = _scale(objects[bottle], 1.0, k)
+        scaled[bottle] = k
+    for name, obj in scene.objects.items():
+        if obj.mass <= 0:
+            continue
+        d = rng.uniform(-shift_m, shift_m, 2)
+        for member in _group(scene, name):
+            objects[member] = _shift(objects[member], d)
+        shifts[name] = (float(d[0]), float(d[1]))
+    return dataclasses.replace(scene, objects=objects), Perturbation(seed, shifts, scaled)
+
+
+def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> Scene:
+    """The scene with ``name`` (and its group) moved out of every arm's reach."""
+    objects = dict(scene.objects)
+    for member in _group(scene, name):
+        objects[member] = _shift(objects[member], np.array([distance, 0.0]))
+    return dataclasses.replace(scene, objects=objects)
+
+
+def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress=None) -> dict:
+    """Run ``recipe`` on ``n`` perturbed scenes; the JSON-able sweep report."""
+    from fondue_cli.recipe.report import build_recipe_report
+    from fondue_cli.recipe.runner import RecipeRunner
+    from fondue_cli.recipe.world import RecipeWorld
+
+    runs = []
+    for i in range(n):
+        scene, what = perturb(recipe.scene, seed + i)
+        variant = dataclasses.replace(recipe, scene=scene)
+        with RecipeWorld(scene, variant.env()) as world:
+            result = RecipeRunner(variant, world, controller).run()
+            report = build_recipe_report(result, world, controller or "osc")
+        failed = next((s for s in reversed(result.steps) if not s.ok), None)
+        runs.append({"seed": seed + i, "perturbation": what.describe(), "shifts_m": what.shifts,
+                     "scaled": what.scaled, "ok": result.ok, "reason": result.reason,
+                     "failed_step": failed.name if failed and not result.ok else None,
+                     "report": report})
+        if progress is not None:
+            progress(i, runs[-1])
+    ok = sum(r["ok"] for r in runs)
+    reasons: dict[str, int] = {}
+    for r in runs:
+        if not r["ok"]:
+            key = f"step '{r['failed_step']}'"
+            reasons[key] = reasons.get(key, 0) + 1
+    return {"fondue": 1, "recipe": recipe.name, "perturbations": n, "seed": seed,
+            "success_rate": ok / n if n else None, "succeeded": ok, "failures": reasons, "runs": runs}
