@@ -15,8 +15,6 @@ peak |q̈| = 5.774 Δq/T²). :class:`JointPathTracker` follows it: computed torq
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 

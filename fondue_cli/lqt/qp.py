@@ -158,7 +158,7 @@ def polish_solution(qp: QP, res: QPResult, tol: float = 1e-9, rounds: int = 12) 
     h = np.asarray(qp.h, float)
     P = sp.csc_matrix(qp.P)
     P = sp.triu(P) + sp.triu(P, 1).T  # the full symmetric matrix
-    n, m_eq = qp.n, A_eq.shape[0]
+    m_eq = A_eq.shape[0]
     scale = max(1.0, float(np.max(np.abs(np.concatenate([b_eq, h])), initial=1.0)))
     working = set(np.flatnonzero(res.y_ineq > h - G @ res.z).tolist()) if G.shape[0] else set()
     for _ in range(rounds):

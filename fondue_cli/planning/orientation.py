@@ -322,7 +322,7 @@ class _LinearisedSystem:
 
     def solve(self, q: np.ndarray):
         """The step (d, w, a) of the QP linearised around the trajectory q (K, 4)."""
-        p, L, K = self.p, self.L, self.p.K
+        L, K = self.L, self.p.K
         r = quat.to_rotvec(quat.multiply(q[1:], quat.conjugate(q[:-1])))  # (K-1, 3)
         a_v = np.concatenate([self._fixed_v, so3.left_jacobian_inv(r).reshape(-1),
                               -so3.right_jacobian_inv(r).reshape(-1)])

@@ -19,7 +19,6 @@ import math
 import time
 from dataclasses import dataclass
 
-import numpy as np
 
 from fondue_cli.backends.joint_path import JointPath, JointPathTracker, start_configuration
 from fondue_cli.backends.model_error import perturb_inertias
@@ -140,7 +139,6 @@ def run_plan(plan: Plan, backend, controller: str | None = None, *, models: dict
     holds = [safety.Hold(models[name], mode, dt) for name in names]
     last_sink = 0
     row = 0
-    stop: tuple[int, int, str] | None = None  # (arm index, code, reason)
 
     def flush(force: bool = False) -> None:
         nonlocal last_sink

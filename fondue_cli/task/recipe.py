@@ -34,7 +34,7 @@ from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
 
 ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
