@@ -13,7 +13,7 @@ from fondue_cli.errors import FondueError
 
 def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
                log_file: str | None, plot_file: str | None, report_file: str | None,
-               from_step: int, resume: str | None) -> None:
+               from_step: int, resume: str | None, thermometer: str = "model") -> None:
     """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
     from fondue_cli.recipe.log import RecipeLog
     from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
@@ -26,10 +26,6 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
     if not 0 <= from_step < len(recipe.steps):
         raise FondueError(f"--from-step {from_step}: the recipe has steps 0 to {len(recipe.steps) - 1}",
                           exit_code=2)
-    for sname, s in recipe.scene.sensors.items():
-        if s.port is not None:
-            raise FondueError(f"sensor '{sname}' reads the serial probe {s.port}; the simulated kitchen "
-                              "needs `model: POT` for it (see docs/recipe-format.md)", exit_code=2)
     if log_file and not log_file.endswith(".mcap"):
         raise FondueError(f"--log {log_file}: a recipe's log is an MCAP file: name it *.mcap", exit_code=2)
     tty = sys.stdout.isatty()
@@ -56,6 +52,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             click.echo(f"             failed: {message}")
 
     with RecipeWorld(recipe.scene, recipe.env(), dt=0.001, gui=gui, model_error=model_error, seed=seed) as world:
+        world.use_thermometers(thermometer)
         if resume:
             try:
                 restore(world, json.loads(Path(resume).read_text()))

@@ -94,6 +94,7 @@ class RecipeWorld(SimBackend):
                 self.state.pots[sname] = pot
                 self.state.max_temperature[sname] = pot.temperature
                 self._add_contents(pot, self.state.contents.get(s.model, {}))
+        self.thermometers: dict[str, object] = {}
         self._time_offset = 0.0
         self.finger_target = [panda.FINGER_MAX for _ in self.arms]
         self._frozen: list[np.ndarray] | None = None
@@ -149,11 +150,40 @@ class RecipeWorld(SimBackend):
 
     # ------------------------------------------------------------------ sensors and quantities
 
+    def use_thermometers(self, kind: str = "model") -> None:
+        """How sensors are read: ``model`` (the heat model), ``firmware`` (the heat model through
+        the simulated probe and its real firmware), or a serial port for every sensor; a scene
+        sensor with ``port:`` is always read there. See :mod:`fondue_cli.recipe.thermometer`."""
+        from fondue_cli.recipe import thermometer as th
+
+        self.close_thermometers()
+        for sname, s in self.scene.sensors.items():
+            if s.port is not None:
+                self.thermometers[sname] = th.SerialThermometer(s.port)
+            elif kind == "model":
+                self.thermometers[sname] = th.ModelThermometer(self.state.pots[sname])
+            elif kind == "firmware":
+                self.thermometers[sname] = th.FirmwareThermometer(self.state.pots[sname])
+            else:
+                self.thermometers[sname] = th.SerialThermometer(kind)
+
+    def close_thermometers(self) -> None:
+        for t in self.thermometers.values():
+            t.close()
+        self.thermometers = {}
+
+    def close(self) -> None:
+        try:
+            self.close_thermometers()
+        finally:
+            super().close()
+
     def quantities(self) -> dict[str, float]:
-        """Every name a recipe's condition may read, now."""
+        """Every name a recipe's condition may read, now (sensors read as configured)."""
         out: dict[str, float] = {}
         for sname, pot in self.state.pots.items():
-            out[sname] = pot.temperature
+            t = self.thermometers.get(sname)
+            out[sname] = t.read() if t is not None else pot.temperature
         for name in self.scene.objects:
             c = self.state.contents.get(name, {})
             out[f"{name}.wine_ml"] = c.get("wine_ml", 0.0)

@@ -1,0 +1,74 @@
+"""Where the recipe's ``pot_temperature`` comes from: the heat model, the real probe, or both.
+
+* :class:`ModelThermometer` reads the simulated pot's heat model directly;
+* :class:`SerialThermometer` reads a PT1000 probe through the serial driver (a real Nano, or
+  a `fondue sensor sim` started by hand);
+* :class:`FirmwareThermometer` is the whole chain without hardware: the heat model's
+  temperature is set on the simulated PT1000 of the firmware-in-the-loop harness (the real
+  firmware on a simulated ATmega328P with a simulated MAX31865), and the recipe reads what
+  the firmware answers over its serial line, through the same driver as on the real robot.
+"""
+
+from __future__ import annotations
+
+from fondue_cli.sensors.thermal import PotThermalModel
+
+
+class ModelThermometer:
+    name = "model"
+
+    def __init__(self, pot: PotThermalModel) -> None:
+        self.pot = pot
+        self.reads = 0
+
+    def read(self) -> float:
+        self.reads += 1
+        return self.pot.temperature
+
+    def close(self) -> None:
+        pass
+
+
+class SerialThermometer:
+    name = "serial"
+
+    def __init__(self, port: str) -> None:
+        from fondue_cli.sensors.probe import Probe
+
+        self.probe = Probe(port)
+        self.probe.open()
+        self.reads = 0
+
+    def read(self) -> float:
+        self.reads += 1
+        return self.probe.read().celsius
+
+    def close(self) -> None:
+        self.probe.close()
+
+
+class FirmwareThermometer(SerialThermometer):
+    """The heat model -> the simulated probe -> the real firmware -> the serial driver."""
+
+    name = "firmware"
+
+    def __init__(self, pot: PotThermalModel) -> None:
+        from fondue_cli.sensors.simprobe import SimProbe, build
+
+        self.pot = pot
+        self.sim = SimProbe(build(), temperature=pot.temperature)
+        try:
+            super().__init__(self.sim.port)
+        except BaseException:
+            self.sim.kill()
+            raise
+
+    def read(self) -> float:
+        self.sim.set_temperature(self.pot.temperature)
+        return super().read()
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self.sim.stop()
