@@ -26,7 +26,10 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "plan": ("fondue_cli.commands.plan", "plan", "Plan the optimal trajectory of a task."),
     "sensor": ("fondue_cli.sensors.cli", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
     "log": ("fondue_cli.commands.log", "log", "Inspect, repair, view and plot the MCAP logs of runs and plans."),
-    "run": ("fondue_cli.commands.run", "run", "Track the plan on simulated Pandas (PyBullet)."),
+    "sweep": ("fondue_cli.commands.sweep", "sweep", "Run a recipe on perturbed scenes: its success rate."),
+    "run": ("fondue_cli.commands.run", "run", "Plan and track a task or run a recipe: simulated Pandas (PyBullet) or real ones (franka)."),
+    "fci-sim": ("fondue_cli.commands.fci_sim", "fci_sim", "Emulate Franka Pandas (FCI) for the real libfranka client."),
+    "check": ("fondue_cli.commands.check", "check", "Self-check of a robot connection: a report to attach to a bug report."),
 }
 
 

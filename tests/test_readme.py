@@ -15,7 +15,7 @@ def test_quick_start_is_two_commands():
     commands = quick_start_commands()
     assert len(commands) == 2
     assert commands[0].startswith("pip install -e .") and "fondue " in commands[0]
-    assert commands[1].startswith('pip install -e ".[test]"') and "pytest" in commands[1]
+    assert commands[1].startswith('pip install -e ".[test') and "pytest" in commands[1]
 
 
 def test_ci_runs_the_readme_test_command_verbatim():

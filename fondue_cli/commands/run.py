@@ -1,4 +1,4 @@
-"""`fondue run TASK --backend sim`: plan, move to the start, track, report."""
+"""`fondue run TASK --backend sim|franka`: plan, move to the start, track, report."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from fondue_cli.errors import FondueError  # noqa: E402
 
 @click.command("run")
 @click.argument("task_file", metavar="TASK", type=click.Path(dir_okay=False))
-@click.option("--backend", type=click.Choice(["sim"]), default="sim", show_default=True,
-              help="Where the arms are: sim = PyBullet (the Franka backend comes later).")
+@click.option("--backend", type=click.Choice(["sim", "franka"]), default="sim", show_default=True,
+              help="Where the arms are: sim = PyBullet; franka = real Pandas (or `fondue fci-sim`) "
+              "through pylibfranka, addressed with --robot.")
 @click.option("--controller", type=click.Choice(["ik", "osc", "mpc"]), default=None,
               help="Tracker (default: the task's tracking.controller): ik joint velocities, "
               "osc operational-space torques, mpc LQT/MPC torques.")
@@ -35,10 +36,26 @@ from fondue_cli.errors import FondueError  # noqa: E402
               help="Recipes: start at this step (with --resume, from a failed run's saved state).")
 @click.option("--resume", type=click.Path(dir_okay=False, exists=True),
               help="Recipes: the state a failed run saved (RECIPE.resume.json).")
+@click.option("--thermometer", default="model", show_default=True, metavar="model|firmware|PORT",
+              help="Recipes: read the pot's temperature from the heat model, through the real "
+              "firmware on a simulated Nano fed by the heat model (firmware), or from a probe on "
+              "a serial port.")
+@click.option("--robot", "robots", multiple=True, metavar="NAME=ADDRESS",
+              help="franka: the FCI address of the task's arm NAME (repeat for each arm).")
+@click.option("--realtime", type=click.Choice(["auto", "enforce", "ignore"]), default="auto",
+              show_default=True, help="franka: libfranka's real-time scheduling; auto enforces it "
+              "for robots on the network and ignores it for loopback addresses (the emulator).")
+@click.option("--recover", is_flag=True,
+              help="franka: run the robot's automatic error recovery after a reflex (and before "
+              "starting, if an arm is found in reflex).")
 def run(task_file: str, backend: str, controller: str | None, gui: bool, model_error: float,
         seed: int, log_file: str | None, plot_file: str | None, report_file: str | None,
-        from_step: int, resume: str | None) -> None:
+        from_step: int, resume: str | None, thermometer: str = "model",
+        robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
+
+    With --backend franka, on real Pandas (or `fondue fci-sim`) through pylibfranka at 1 kHz:
+    give each arm's address with --robot NAME=ADDRESS (docs/franka.md).
 
     TASK may be a recipe (tasks/fondue.yaml): its steps run one after the other, waits
     fast-forward the simulated clock, and the report lists every step.
@@ -48,12 +65,26 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
     """
     from fondue_cli.task.recipe import is_recipe
 
+    if backend == "franka":  # real Pandas (or the FCI emulator) through pylibfranka
+        if is_recipe(task_file):
+            raise FondueError(f"{task_file}: recipes run in the simulated kitchen only (--backend sim); "
+                              "run their motions as tasks on the robots", exit_code=2)
+        if gui:
+            raise FondueError("--gui is the simulator's window; it has no meaning with --backend franka",
+                              exit_code=2)
+        from fondue_cli.backends.franka import run_cli
+
+        return run_cli(task_file, robots=robots, controller=controller, realtime=realtime,
+                       recover=recover, model_error=model_error, seed=seed, log_file=log_file,
+                       plot_file=plot_file, report_file=report_file, echo=click.echo)
+    if robots or recover or realtime != "auto":
+        raise FondueError("--robot, --realtime and --recover are options of --backend franka", exit_code=2)
     if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
         from fondue_cli.commands.run_recipe import run_recipe
 
         return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
                           log_file=log_file, plot_file=plot_file, report_file=report_file,
-                          from_step=from_step, resume=resume)
+                          from_step=from_step, resume=resume, thermometer=thermometer)
     from fondue_cli.backends.sim import ArmSpec, SimBackend
     from fondue_cli.run.loop import run_task
     from fondue_cli.run.report import build_report, format_summary

@@ -1,0 +1,142 @@
+"""The robot description an FCI server hands to libfranka, derived from fondue's Panda model.
+
+libfranka 0.21 asks the robot for its URDF right after connecting (GetRobotModel) and builds
+its own dynamics model from it (``franka::Model``): the arm only, links ``link0`` … ``link8``
+(``link8`` is the flange frame, where the end effector's load is attached), joints
+``joint1`` … ``joint7`` with ``<limit>`` and ``<position_based_velocity_limits>``. The end
+effector (the Franka Hand) is not in that URDF: the robot reports it in every state as a load
+on the flange (``m_ee``, ``F_x_Cee``, ``I_ee``), and libfranka adds it to the last link.
+
+:func:`fci_urdf` rewrites example-robot-data's Panda (the URDF of :mod:`fondue_cli.robot.panda`)
+that way: ``panda_linkN``/``panda_jointN`` renamed, hand and fingers removed, visuals and
+collision meshes dropped (a model only), and each joint given position-based velocity limits
+with no offset and the Panda's acceleration limit as deceleration (the speed from which the
+joint can still stop before its limit). :func:`end_effector_load` is the hand with both
+fingers at fondue's locked opening, computed from fondue's Pinocchio model, so that
+libfranka's model of the robot and fondue's :class:`~fondue_cli.robot.model.PandaModel`
+are the same robot (the tests compare their gravity and mass matrices).
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from fondue_cli.robot import panda
+
+#: libfranka's name of the flange frame (``franka::RobotModel::kLastLinkName``).
+FLANGE = "link8"
+
+
+@dataclass(frozen=True)
+class Load:
+    """A rigid load on the flange: ``mass`` (kg), centre of mass ``com`` (3,) in the flange
+    frame (m), inertia ``inertia`` (3, 3) about the centre of mass in flange axes (kg m²)."""
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+def _arm_name(name: str) -> str:
+    return name[len("panda_"):] if name.startswith("panda_") else name
+
+
+@functools.lru_cache(maxsize=1)
+def fci_urdf() -> str:
+    """The URDF that GetRobotModel returns (see the module docstring)."""
+    root = ET.parse(panda.urdf_path()).getroot()
+    keep_links = {f"panda_link{i}" for i in range(9)}
+    keep_joints = {f"panda_joint{i}" for i in range(1, 9)}
+    out = ET.Element("robot", name="panda")
+    out.append(ET.Comment(
+        f" fondue FCI emulator: the arm of example-robot-data {panda.package_version()} "
+        "(Gaz et al. 2019 inertias); the hand is the end-effector load of the robot state "))
+    for link in root.findall("link"):
+        if link.get("name") not in keep_links:
+            continue
+        new = ET.SubElement(out, "link", name=_arm_name(link.get("name")))
+        inertial = link.find("inertial")
+        if inertial is not None:
+            new.append(inertial)
+    ddq = dict(zip(panda.JOINT_NAMES, panda.DDQ_MAX))
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        if name not in keep_joints:
+            continue
+        new = ET.SubElement(out, "joint", name=_arm_name(name), type=joint.get("type"))
+        for tag in ("origin", "parent", "child", "axis", "limit", "dynamics"):
+            el = joint.find(tag)
+            if el is None:
+                continue
+            el = ET.fromstring(ET.tostring(el))
+            if tag in ("parent", "child"):
+                el.set("link", _arm_name(el.get("link")))
+            new.append(el)
+        if name in ddq:
+            ET.SubElement(new, "position_based_velocity_limits", velocity_offset="0.0",
+                          deceleration_limit=repr(float(ddq[name])))
+    return '<?xml version="1.0" ?>\n' + ET.tostring(out, encoding="unicode") + "\n"
+
+
+@functools.lru_cache(maxsize=1)
+def end_effector_load() -> Load:
+    """The hand and fingers of fondue's model as a load on the flange (see module docstring).
+
+    fondue's reduced model has them merged into joint 7's body; this takes joint 7's inertia
+    and removes ``panda_link7``'s own (from the URDF), then moves it to the flange frame.
+    """
+    import pinocchio as pin
+
+    from fondue_cli.robot.model import build_arm_model
+
+    model = build_arm_model()
+    j7 = model.getJointId(panda.JOINT_NAMES[-1])
+    root = ET.parse(panda.urdf_path()).getroot()
+    link7 = next(l for l in root.findall("link") if l.get("name") == "panda_link7")
+    inertial = link7.find("inertial")
+    xyz = [float(v) for v in inertial.find("origin").get("xyz").split()]
+    t = inertial.find("inertia")
+    ixx, ixy, ixz, iyy, iyz, izz = (float(t.get(k)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+    I7 = pin.Inertia(float(inertial.find("mass").get("value")), np.array(xyz),
+                     np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    ee_in_j7 = model.inertias[j7] - I7
+    flange = model.frames[model.getFrameId("panda_link8")].placement  # in joint 7's frame
+    ee = flange.actInv(ee_in_j7)
+    return Load(float(ee.mass), np.array(ee.lever), np.array(ee.inertia))
+
+
+@functools.lru_cache(maxsize=1)
+def flange_to_tool() -> np.ndarray:
+    """F_T_EE (4×4): fondue's tool frame (between the fingertips) in the flange frame."""
+    import pinocchio as pin
+
+    from fondue_cli.robot.model import build_arm_model
+
+    model = build_arm_model()
+    data = model.createData()
+    q = np.array(panda.READY_Q)
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    F = data.oMf[model.getFrameId("panda_link8")]
+    T = data.oMf[model.getFrameId(panda.TOOL_FRAME)]
+    return (F.actInv(T)).homogeneous
+
+
+@functools.lru_cache(maxsize=1)
+def flange_to_hand() -> np.ndarray:
+    """F_T_NE (4×4): the nominal end effector (``panda_hand``) in the flange frame."""
+    import pinocchio as pin
+
+    from fondue_cli.robot.model import build_arm_model
+
+    model = build_arm_model()
+    data = model.createData()
+    pin.forwardKinematics(model, data, np.array(panda.READY_Q))
+    pin.updateFramePlacements(model, data)
+    F = data.oMf[model.getFrameId("panda_link8")]
+    H = data.oMf[model.getFrameId("panda_hand")]
+    return (F.actInv(H)).homogeneous

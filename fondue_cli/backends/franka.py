@@ -1,0 +1,1007 @@
+"""The real-robot backend: Franka Pandas through pylibfranka (libfranka 0.21) at 1 kHz.
+
+:class:`FrankaBackend` implements the backend protocol (:mod:`.base`) around libfranka's
+"active control" interface: ``ctrl = robot.start_torque_control()`` (osc, mpc) or
+``start_joint_velocity_control`` (ik), then per cycle ``writeOnce`` and ``readOnce``. The run
+loop's cycle maps onto it as:
+
+* ``read(i)``: the state of arm i that the last ``readOnce`` returned (before the motion
+  starts, a fresh ``read_once``). ``t`` is the backend's control time: 0 at the first cycle,
+  then advanced by the robot's own period each step (1 ms, 2 ms when a cycle was missed), so
+  the trackers sample the plan at the robot's time;
+* ``write(i, cmd)``: the first one starts the motion of *every* arm (in the command's mode),
+  so that all arms begin together; then the Panda's limits are enforced before anything leaves
+  (torque: |τ| ≤ τ_max on the total joint torque, then the robot's gravity removed — the robot
+  adds g(q) itself, computed here with fondue's own Pinocchio model of the arm — and the change
+  per cycle kept within 1000 N m/s; velocity: |q̇| ≤ 95 % of the limit and slowing down
+  near a position limit, acceleration ≤ 95 % and jerk ≤ 95 % of the Panda's);
+* ``step()``: ``writeOnce`` every arm's command, then ``readOnce`` every arm: two arms advance
+  together, on one cycle of this loop;
+* ``close()``: winds down what still moves, finishes each motion (``motion_finished``) and
+  disconnects.
+
+Before moving, every arm is checked (reachable, FCI answers, not in reflex — ``recover=True``
+runs the automatic error recovery —, gravity as the task mounts the arm, libfranka's model
+against fondue's) and given safe collision thresholds.
+
+Real-time discipline: the per-cycle work is the tracker step (the run loop's) and this
+module's write — a few array operations and one Pinocchio gravity call; timing goes into
+preallocated arrays, nothing is formatted or allocated per cycle. Every pylibfranka call runs
+under a deadline of the :mod:`.fci.watchdog` process (pylibfranka blocks without a deadline
+and keeps the GIL). A reflex, a lost connection or a silent robot raises :class:`RobotFault`
+(exit code 4) whose message carries the robot's own reason.
+
+Real-time scheduling: libfranka's ``RealtimeConfig.kEnforce`` (SCHED_FIFO, needs a
+PREEMPT_RT kernel and rtprio rights) for robots on the network; ``kIgnore`` for loopback
+addresses (the emulator) or with ``realtime="ignore"``.
+"""
+
+from __future__ import annotations
+
+import gc
+import ipaddress
+import math
+import re
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from fondue_cli.errors import FondueError
+from fondue_cli.robot import panda
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.tracking.reference import Discretization
+from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
+
+from .base import Contact
+
+_clock = time.perf_counter
+
+#: Collision thresholds set before moving (libfranka's examples' defaults, N m and N): the
+#: robot reflexes when the estimated external torque / force exceeds the upper ones.
+COLLISION_TORQUE = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
+COLLISION_FORCE = (20.0, 20.0, 20.0, 25.0, 25.0, 25.0)
+#: Joint impedance of the robot's internal controller in joint velocity control (N m/rad).
+JOINT_IMPEDANCE = (3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0)
+#: Fraction of the velocity, acceleration and jerk limits a velocity command may use.
+VELOCITY_MARGIN = 0.95
+#: The thesis's per-cycle budget (4.2.4): compute within 0.7 ms, the rest is the network's.
+BUDGET_S = 0.7e-3
+
+#: Deadlines (s) of the pylibfranka calls (the watchdog aborts the connection after them).
+TIMEOUT_CONNECT = 10.0
+TIMEOUT_COMMAND = 3.0
+TIMEOUT_CYCLE = 1.5
+
+_GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+class RobotFault(FondueError):
+    """The robot stopped the run: a reflex, a lost connection, a robot that stopped answering.
+
+    ``arm``, ``address``; ``kind`` (reflex, network, timeout, command, realtime); ``errors``
+    (the robot's error flags, for a reflex); ``robot_message`` (libfranka's words); ``t``
+    (control time, s); ``stopped``: whether the robot is known to have stopped itself.
+    """
+
+    def __init__(self, message: str, *, arm: str, address: str, kind: str, robot_message: str = "",
+                 errors: list[str] | None = None, t: float = 0.0, stopped: bool = False) -> None:
+        super().__init__(message, exit_code=4)
+        self.message = message
+        self.arm = arm
+        self.address = address
+        self.kind = kind
+        self.robot_message = robot_message
+        self.errors = list(errors or [])
+        self.t = t
+        self.stopped = stopped
+
+
+def _pylibfranka():
+    try:
+        import pylibfranka
+    except ImportError:
+        raise FondueError("the franka backend needs pylibfranka: pip install 'fondue-cli[franka]' "
+                          "(pylibfranka 0.21.3, libfranka's Python binding)", exit_code=1) from None
+    return pylibfranka
+
+
+def is_loopback(address: str) -> bool:
+    """Whether ``address`` (an IP or a host name) is this machine's loopback."""
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        pass
+    try:
+        return all(ipaddress.ip_address(info[4][0]).is_loopback
+                   for info in socket.getaddrinfo(address, None, socket.AF_INET))
+    except (OSError, ValueError):
+        return False
+
+
+def parse_robots(specs: tuple[str, ...] | list[str], arm_names: tuple[str, ...]) -> dict[str, str]:
+    """``--robot NAME=ADDRESS`` options → {arm: address}, every arm of the task given once."""
+    out: dict[str, str] = {}
+    for spec in specs:
+        name, sep, addr = spec.partition("=")
+        name, addr = name.strip(), addr.strip()
+        if not sep or not name or not addr:
+            raise FondueError(f"--robot {spec}: write NAME=ADDRESS, e.g. --robot {arm_names[0]}=172.16.0.2",
+                              exit_code=2)
+        if name not in arm_names:
+            raise FondueError(f"--robot {spec}: the task has no arm {name!r} (its arms: "
+                              f"{', '.join(arm_names)})", exit_code=2)
+        if name in out:
+            raise FondueError(f"--robot {name} is given twice", exit_code=2)
+        out[name] = addr
+    missing = [n for n in arm_names if n not in out]
+    if missing:
+        example = " ".join(f"--robot {n}=ADDRESS" for n in missing)
+        raise FondueError(f"no robot address for arm{'s' if len(missing) > 1 else ''} "
+                          f"{', '.join(repr(n) for n in missing)}: give {example} (the FCI address "
+                          "of each arm's control box; `fondue fci-sim` prints the emulator's)", exit_code=2)
+    if len(set(out.values())) != len(out):
+        raise FondueError("two arms have the same robot address: each Panda has its own control box "
+                          "and address", exit_code=2)
+    return out
+
+
+def _reflex_errors(message: str) -> list[str]:
+    m = re.search(r"\[([^\]]*)\]", message)
+    if not m:
+        return []
+    return [e.strip().strip('"') for e in m.group(1).split(",") if e.strip()]
+
+
+def _one_line(message) -> str:
+    """libfranka's message on one line, without its ``libfranka:`` prefixes."""
+    text = " ".join(str(message).split())
+    while text.lower().startswith("libfranka:"):
+        text = text[len("libfranka:"):].strip()
+    return text
+
+
+@dataclass
+class _Arm:
+    """One robot: its connection, state cache, command path and timing arrays."""
+
+    index: int
+    name: str
+    address: str
+    model: PandaModel
+    data: Any = None
+    robot: Any = None
+    ctrl: Any = None
+    slot: int = -1
+    tcp_fd: int = -1
+    mode: int | None = None
+    server_version: int | None = None
+    start_mode: str = ""
+    recovered: bool = False
+    gravity_difference: float | None = None
+    faulted: bool = False
+    finished: bool = False
+    q: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    dq: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    g: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    tau_total: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    tau_d: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    v: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    v_prev: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    a_prev: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    lo: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    hi: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    command: Any = None
+    answered: bool = False  # the state last read has been answered by a command
+    t_read: float = 0.0  # when it came (perf_counter)
+    success: float = 1.0
+    robot_ms: int = 0
+
+
+class FrankaBackend:
+    """One or two (or more) Pandas through pylibfranka (see the module docstring).
+
+    Args:
+        robots: ``{arm name: address}`` in the task's arm order.
+        models: fondue's model of each arm at its base (the task's placement), nominal: its
+            gravity is what the robot adds, and what is taken out of the commanded torque.
+        realtime: ``"enforce"``, ``"ignore"`` or ``"auto"`` (ignore for loopback addresses).
+        recover: run the automatic error recovery of an arm found in reflex at the start.
+        check_mounting: refuse an arm whose gravity (O_ddP_O) is not where its model's base
+            placement puts it (off for ``fondue check``, which knows no task).
+        log: ``log(line)`` for what happens once (connections, recoveries): not per cycle.
+        capacity: cycles of timing statistics preallocated (grows by doubling).
+    """
+
+    name = "franka"
+
+    def __init__(self, robots: dict[str, str], models: dict[str, PandaModel], *, dt: float = 1e-3,
+                 realtime: str = "auto", recover: bool = False, log=None,
+                 capacity: int = 1 << 16, probe_timeout: float = 2.0, check_mounting: bool = True) -> None:
+        if abs(dt - 1e-3) > 1e-12:
+            raise FondueError(f"the Franka backend runs at the robot's 1 kHz: the task's dt must be "
+                              f"0.001 s, not {dt:g} s", exit_code=2)
+        self.dt = 1e-3
+        self.discretization = Discretization(self.dt, semi_implicit=False)
+        self.arm_names = tuple(robots)
+        self._log = log or (lambda line: None)
+        self.recover_on_start = recover
+        self.check_mounting = check_mounting
+        if realtime not in ("auto", "enforce", "ignore"):
+            raise ValueError(realtime)
+        loop = all(is_loopback(a) for a in robots.values())
+        if realtime == "auto":
+            self.realtime = "ignore" if loop else "enforce"
+            self.realtime_why = "loopback address: the emulator" if loop else "robot on the network"
+        else:
+            self.realtime = realtime
+            self.realtime_why = "--realtime " + realtime
+        self.arms = [_Arm(i, n, a, models[n]) for i, (n, a) in enumerate(robots.items())]
+        for a in self.arms:
+            a.data = a.model.model.createData()
+        self._t = 0.0
+        self._running = False
+        self._closed = False
+        self.fault: RobotFault | None = None
+        self._steps = 0
+        self._cap = int(capacity)
+        n = len(self.arms)
+        self._period_ms = np.zeros((self._cap, n), np.int16)
+        self._success = np.zeros((self._cap, n), np.float32)
+        self._compute = np.zeros((self._cap, n), np.float64)
+        self._cycle = np.zeros(self._cap, np.float64)
+        self._limits()
+        from .fci.watchdog import Watchdog
+
+        self._wd = Watchdog()
+        try:
+            self._connect(probe_timeout)
+        except BaseException:
+            self._teardown()
+            raise
+
+    # ------------------------------------------------------------------ connection
+
+    def _limits(self) -> None:
+        self.tau_max = np.asarray(panda.TAU_MAX, float)
+        self.dtau = np.asarray(panda.DTAU_MAX, float) * self.dt
+        self.v_max = VELOCITY_MARGIN * np.asarray(panda.DQ_MAX, float)
+        self.a_max = VELOCITY_MARGIN * np.asarray(panda.DDQ_MAX, float)
+        self.j_step = VELOCITY_MARGIN * np.asarray(panda.DDDQ_MAX, float) * self.dt
+        margin = 0.01
+        self.q_lo = np.asarray(panda.Q_MIN, float) + margin
+        self.q_hi = np.asarray(panda.Q_MAX, float) - margin
+
+    def _connect(self, probe_timeout: float) -> None:
+        from .fci.client import ProbeError, probe
+
+        fr = _pylibfranka()
+        rt = fr.RealtimeConfig.kEnforce if self.realtime == "enforce" else fr.RealtimeConfig.kIgnore
+        for a in self.arms:
+            who = f"arm '{a.name}' ({a.address})"
+            try:
+                p = probe(a.address, timeout=probe_timeout)
+            except ProbeError as e:
+                raise FondueError(f"{who}: {e.message}", exit_code=1) from None
+            a.server_version = p.server_version
+            if not p.compatible:
+                from .fci.protocol import VERSION
+
+                raise FondueError(
+                    f"{who}: the robot speaks FCI protocol version {p.server_version}, this "
+                    f"pylibfranka {fr.__version__} speaks {VERSION}: install the libfranka version "
+                    "that matches the robot's system version (Franka's compatibility table), or "
+                    "update the robot", exit_code=1)
+            a.slot = self._wd.slot(who)
+            before = set(_tcp_fds(a.address))
+            self._wd.arm(a.slot, TIMEOUT_CONNECT)
+            try:
+                a.robot = fr.Robot(a.address, rt)
+            except fr.RealtimeException as e:
+                raise FondueError(
+                    f"{who}: real-time scheduling is enforced ({self.realtime_why}) and libfranka "
+                    f"could not get it ({_one_line(e)}): run on a PREEMPT_RT kernel as a user allowed real-time "
+                    "priority (docs/franka.md), or pass --realtime ignore to run without it "
+                    "(cycles may then be missed)", exit_code=1) from None
+            except (fr.NetworkException, fr.FrankaException, RuntimeError) as e:
+                raise FondueError(f"{who}: libfranka could not connect: {_one_line(e)}",
+                                  exit_code=1) from None
+            finally:
+                self._wd.disarm(a.slot)
+            new = [fd for fd in _tcp_fds(a.address) if fd not in before]
+            if new:
+                a.tcp_fd = new[0]
+                self._wd.register(a.slot, new[0])
+            self._log(f"{who}: connected (FCI protocol v{p.server_version}, real-time "
+                      f"scheduling {self.realtime}: {self.realtime_why})")
+        for a in self.arms:
+            self._prepare(a)
+
+    def _call(self, a: _Arm, what: str, fn, *args, timeout: float | None = None):
+        """``fn(*args)`` under the watchdog; a failure becomes a :class:`RobotFault`."""
+        timeout = TIMEOUT_COMMAND if timeout is None else timeout
+        self._wd.arm(a.slot, timeout)
+        try:
+            return fn(*args)
+        except Exception as e:  # noqa: BLE001 - pylibfranka's exceptions, turned into messages
+            raise self._fault(a, e, what, timeout) from None
+        finally:
+            self._wd.disarm(a.slot)
+
+    def _prepare(self, a: _Arm) -> None:
+        """Check one arm before moving it and configure it (see the module docstring)."""
+        fr = _pylibfranka()
+        who = f"arm '{a.name}' ({a.address})"
+        st = self._call(a, "reading the state", a.robot.read_once)
+        mode = st.robot_mode
+        a.start_mode = str(mode.name).lower()
+        errors = str(st.current_errors) if st.current_errors else ""
+        if mode == fr.RobotMode.Reflex or (errors and mode != fr.RobotMode.Move):
+            last = str(st.last_motion_errors) if st.last_motion_errors else errors
+            if not self.recover_on_start:
+                raise FondueError(f"{who}: the robot is in reflex mode after its last motion "
+                                  f"(errors: {last or 'none reported'}): run with --recover to run "
+                                  "the automatic error recovery, or clear it in Desk", exit_code=4)
+            self._call(a, "the automatic error recovery", a.robot.automatic_error_recovery)
+            a.recovered = True
+            self._log(f"{who}: automatic error recovery done (was: {last})")
+            st = self._call(a, "reading the state", a.robot.read_once)
+            mode = st.robot_mode
+        if mode == fr.RobotMode.UserStopped:
+            raise FondueError(f"{who}: the user stop is pressed: release it before running",
+                              exit_code=4)
+        if mode == fr.RobotMode.Guiding:
+            raise FondueError(f"{who}: the robot is in guiding mode (hand guiding): release the "
+                              "pilot buttons and let it return to idle", exit_code=4)
+        if mode == fr.RobotMode.Move:
+            raise FondueError(f"{who}: the robot is already moving (another client is controlling "
+                              "it?)", exit_code=4)
+        if mode != fr.RobotMode.Idle:
+            raise FondueError(f"{who}: the robot is not ready (mode {mode.name}): open the brakes "
+                              "and activate FCI in Desk", exit_code=4)
+        self._cache(a, st)
+        # the arm's mounting: the robot's gravity must be where the task mounts the arm
+        g_robot = np.asarray(st.O_ddP_O, float)
+        base_R = a.model.base.rotation
+        g_task = base_R.T @ _GRAVITY
+        if self.check_mounting and (np.linalg.norm(g_robot) < 1.0 or np.dot(g_robot, g_task) / (
+                np.linalg.norm(g_robot) * 9.81) < math.cos(math.radians(5.0))):
+            raise FondueError(
+                f"{who}: the robot reports gravity ({_vec(g_robot)}) m/s² in its base frame, but "
+                f"the task mounts the arm so that it is ({_vec(g_task)}): fix the arm's base "
+                "orientation in the task, or the mounting in Desk", exit_code=2)
+        # libfranka's dynamics (the robot's URDF and end-effector load) against fondue's model
+        lib = self._call(a, "loading the model", a.robot.load_model)
+        g_lib = np.asarray(lib.gravity(st), float)
+        a.gravity_difference = float(np.abs(g_lib - self._gravity(a, a.q)).max())
+        if a.gravity_difference > 0.5:
+            self._log(f"{who}: warning: libfranka's gravity model differs from fondue's by up to "
+                      f"{a.gravity_difference:.2f} N m (another end effector or load configured in "
+                      "Desk?); the robot compensates its own, fondue's trackers use fondue's")
+        self._call(a, "setting the collision behaviour", a.robot.set_collision_behavior,
+                   list(COLLISION_TORQUE), list(COLLISION_TORQUE), list(COLLISION_FORCE),
+                   list(COLLISION_FORCE))
+        self._call(a, "setting the joint impedance", a.robot.set_joint_impedance, list(JOINT_IMPEDANCE))
+
+    # ------------------------------------------------------------------ protocol
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def read(self, arm: int, state: RobotState) -> None:
+        """Arm ``arm``'s newest state: once its last state was answered, this waits for the
+        next one (``readOnce``); before the motion, a fresh ``read_once``."""
+        a = self.arms[arm]
+        if not self._running:
+            st = self._call(a, "reading the state", a.robot.read_once)
+            self._cache(a, st)
+        elif a.answered:
+            self._read_once(a)
+        state.q[:] = a.q
+        state.dq[:] = a.dq
+        state.tau[:] = a.tau
+        state.t = self._t
+
+    def write(self, arm: int, command: Command) -> None:
+        """Check the command against the Panda's limits and send it at once (``writeOnce``):
+        each arm's command answers its own newest state."""
+        if not self._running:
+            self._start(command.mode)
+        a = self.arms[arm]
+        if command.mode != a.mode:
+            raise FondueError(f"arm '{a.name}': the controller changed from "
+                              f"{'torque' if a.mode == TORQUE else 'velocity'} to another mode "
+                              "during a motion", exit_code=70)
+        if a.mode == TORQUE:
+            self._torque(a, command.tau)
+        else:
+            self._velocity(a, command.dq)
+        self._send(a)
+
+    def _read_once(self, a: _Arm) -> None:
+        """``readOnce`` of a running arm, with its period, success rate and timing."""
+        wd = self._wd
+        wd.arm(a.slot, TIMEOUT_CYCLE)
+        try:
+            st, period = a.ctrl.readOnce()
+        except Exception as e:  # noqa: BLE001
+            raise self._fault(a, e, "waiting for the next state", TIMEOUT_CYCLE) from None
+        finally:
+            wd.disarm(a.slot)
+        now = _clock()
+        a.q[:] = st.q
+        a.dq[:] = st.dq
+        a.tau[:] = st.tau_J
+        a.success = st.control_command_success_rate
+        a.answered = False
+        ms = int(period.to_sec() * 1000.0 + 0.5)
+        k = self._steps
+        if k >= self._cap:
+            self._grow()
+        self._period_ms[k, a.index] = ms
+        self._success[k, a.index] = a.success
+        if a.index == 0:
+            self._cycle[k] = now - a.t_read if a.t_read > 0.0 else 0.0
+            if ms > 1:  # missed cycles: the robot's time went on (step() counted one)
+                self._t += (ms - 1) * self.dt
+        a.t_read = now
+
+    def _send(self, a: _Arm) -> None:
+        """``writeOnce`` of the arm's command (the work since its state came is timed)."""
+        wd = self._wd
+        k = self._steps
+        if k >= self._cap:
+            self._grow()
+        self._compute[k, a.index] = _clock() - a.t_read
+        wd.arm(a.slot, TIMEOUT_CYCLE)
+        try:
+            a.ctrl.writeOnce(a.command)
+        except Exception as e:  # noqa: BLE001
+            raise self._fault(a, e, "sending a command", TIMEOUT_CYCLE) from None
+        finally:
+            wd.disarm(a.slot)
+        a.answered = True
+
+    def _torque(self, a: _Arm, tau: np.ndarray) -> None:
+        """τ_d = clip(τ, ±τ_max) − g(q), changed by at most 1000 N m/s · dt."""
+        np.clip(tau, -self.tau_max, self.tau_max, out=a.tau_total)
+        np.subtract(a.tau_total, self._gravity(a, a.q), out=a.scratch)
+        np.subtract(a.tau_d, self.dtau, out=a.lo)
+        np.add(a.tau_d, self.dtau, out=a.hi)
+        np.clip(a.scratch, a.lo, a.hi, out=a.tau_d)
+        a.command.tau_J = a.tau_d
+
+    def _velocity(self, a: _Arm, dq: np.ndarray) -> None:
+        """q̇_c within 95 % of the velocity, acceleration and jerk limits, and slow enough near a
+        position limit to stop before it (v ≤ √(2 a_max d))."""
+        dt = self.dt
+        np.subtract(self.q_hi, a.q, out=a.hi)
+        np.maximum(a.hi, 0.0, out=a.hi)
+        a.hi *= 2.0 * self.a_max
+        np.sqrt(a.hi, out=a.hi)
+        np.minimum(a.hi, self.v_max, out=a.hi)
+        np.subtract(a.q, self.q_lo, out=a.lo)
+        np.maximum(a.lo, 0.0, out=a.lo)
+        a.lo *= 2.0 * self.a_max
+        np.sqrt(a.lo, out=a.lo)
+        np.minimum(a.lo, self.v_max, out=a.lo)
+        np.negative(a.lo, out=a.lo)
+        np.clip(dq, a.lo, a.hi, out=a.v)
+        # acceleration, within the jerk limit of the previous one
+        np.subtract(a.v, a.v_prev, out=a.scratch)
+        a.scratch /= dt
+        np.clip(a.scratch, a.a_prev - self.j_step, a.a_prev + self.j_step, out=a.scratch)
+        np.clip(a.scratch, -self.a_max, self.a_max, out=a.scratch)
+        np.multiply(a.scratch, dt, out=a.v)
+        a.v += a.v_prev
+        a.a_prev[:] = a.scratch
+        a.v_prev[:] = a.v
+        a.command.dq = a.v
+
+    def step(self) -> None:
+        """One control period: the commands are out (:meth:`write`); the next :meth:`read` of
+        each arm waits for its next state."""
+        self._t += self.dt
+        if self._running:
+            self._steps += 1
+
+    def contact(self) -> Contact | None:
+        return None  # the robot's own collision detection reflexes (RobotFault)
+
+    def close(self, recover: bool = False) -> None:
+        """Wind down and finish every motion, then disconnect; ``recover``: the automatic error
+        recovery of an arm that a reflex stopped (before disconnecting)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._running:
+                self._wind_down()
+                for a in self.arms:
+                    if a.ctrl is not None and not a.faulted and not a.finished:
+                        self._finish(a)
+            if recover:
+                for a in self.arms:
+                    if a.faulted and a.robot is not None and self.fault is not None \
+                            and self.fault.kind == "reflex" and self.fault.arm == a.name:
+                        self._recover(a)
+        finally:
+            self._teardown()
+            if getattr(self, "_gc_was_enabled", False):
+                gc.enable()
+
+    # ------------------------------------------------------------------ motions
+
+    def _start(self, mode: int) -> None:
+        """Start the motion of every arm in ``mode``, then read each one's state (the first
+        command answers it, as libfranka's read-then-write loop does)."""
+        fr = _pylibfranka()
+        # no cyclic garbage collection during the motion: a full collection can take tens of
+        # milliseconds (20 missed commands stop the robot); reference counting goes on
+        self._gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.disable()
+        for a in self.arms:
+            a.mode = mode
+            if mode == TORQUE:
+                a.command = fr.Torques([0.0] * 7)
+                a.ctrl = self._call(a, "starting torque control", a.robot.start_torque_control)
+            elif mode == VELOCITY:
+                a.command = fr.JointVelocities([0.0] * 7)
+                a.ctrl = self._call(a, "starting joint velocity control",
+                                    a.robot.start_joint_velocity_control, fr.ControllerMode.JointImpedance)
+            else:
+                raise ValueError(mode)
+        for a in self.arms:
+            st, _ = self._call(a, "reading the first state of the motion", a.ctrl.readOnce,
+                               timeout=TIMEOUT_CYCLE)
+            self._cache(a, st)
+            a.t_read = _clock()
+            a.answered = False
+            a.tau_d[:] = 0.0  # the robot's torque command before the motion
+            a.v_prev[:] = 0.0
+            a.a_prev[:] = 0.0
+        self._running = True
+
+    def _wind_down(self, seconds: float = 1.0) -> None:
+        """Bring the arms that still run to rest (after a fault of another arm, or a close in
+        the middle of a motion): damping torque / velocity ramp, then they can finish."""
+        live = [a for a in self.arms if a.ctrl is not None and not a.faulted and not a.finished]
+        zero = np.zeros(7)
+        for _ in range(int(seconds / self.dt)):
+            live = [a for a in live if not a.faulted]
+            if not live or all(np.abs(a.dq).max() < 1e-3 and (a.mode == TORQUE or np.abs(a.v_prev).max() < 1e-6)
+                               for a in live):
+                return
+            for a in live:
+                try:
+                    if a.answered:
+                        self._read_once(a)
+                    if a.mode == TORQUE:
+                        a.scratch[:] = self._gravity(a, a.q) - 20.0 * (a.model.limits.tau_max / 87.0) * a.dq
+                        self._torque(a, a.scratch)
+                    else:
+                        self._velocity(a, zero)
+                    self._send(a)
+                except RobotFault as f:
+                    self._log(f.message)
+
+    def _finish(self, a: _Arm) -> None:
+        """The last command, with ``motion_finished``: the robot ends the motion and holds."""
+        try:
+            if a.answered:  # the last command answers the newest state
+                self._read_once(a)
+            if a.mode == VELOCITY:
+                a.command.dq = [0.0] * 7
+            a.command.motion_finished = True
+            self._call(a, "finishing the motion", a.ctrl.writeOnce, a.command)
+            a.finished = True
+        except RobotFault as f:
+            if self.fault is None:
+                self.fault = f
+            self._log(f.message)
+
+    def _recover(self, a: _Arm) -> None:
+        who = f"arm '{a.name}' ({a.address})"
+        a.ctrl = None  # the aborted motion (its destructor has nothing left to stop)
+        try:
+            self._call(a, "the automatic error recovery", a.robot.automatic_error_recovery)
+            a.recovered = True
+            self._log(f"{who}: automatic error recovery done: the robot is ready again")
+        except RobotFault as f:
+            self._log(f"{who}: the automatic error recovery failed: {f.robot_message or f.message}")
+
+    def _teardown(self) -> None:
+        for a in self.arms:
+            if a.slot < 0:
+                continue
+            self._wd.arm(a.slot, TIMEOUT_COMMAND)
+            try:
+                a.ctrl = None  # an unfinished motion is cancelled here (StopMove)
+                a.robot = None
+            except Exception:  # noqa: BLE001 - nothing more to do with a dead connection
+                pass
+            finally:
+                self._wd.disarm(a.slot)
+        self._wd.close()
+
+    def __del__(self) -> None:
+        try:
+            if not self._closed:
+                self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+    # ------------------------------------------------------------------ helpers
+
+    def _cache(self, a: _Arm, st) -> None:
+        a.q[:] = st.q
+        a.dq[:] = st.dq
+        a.tau[:] = st.tau_J
+        a.success = st.control_command_success_rate
+        a.robot_ms = int(st.time.to_sec() * 1000.0 + 0.5)
+
+    def _gravity(self, a: _Arm, q: np.ndarray) -> np.ndarray:
+        np.copyto(a.g, pin.computeGeneralizedGravity(a.model.model, a.data, q))
+        return a.g
+
+    def _grow(self) -> None:
+        self._cap *= 2
+        for name in ("_period_ms", "_success", "_compute", "_cycle"):
+            old = getattr(self, name)
+            new = np.zeros((self._cap,) + old.shape[1:], old.dtype)
+            new[: len(old)] = old
+            setattr(self, name, new)
+
+    def _fault(self, a: _Arm, exc: Exception, what: str, timeout: float, record: bool = True) -> RobotFault:
+        """The exception of a pylibfranka call as a :class:`RobotFault` (robot's words kept)."""
+        fr = _pylibfranka()
+        msg = _one_line(exc)
+        who = f"arm '{a.name}' ({a.address})"
+        t = self._t
+        when = f" at t = {t:.3f} s" if self._running else ""
+        tripped = a.slot >= 0 and self._wd.tripped(a.slot)
+        if tripped:
+            kind = "timeout"
+            text = (f"{who}: the robot did not answer ({what}){when} within {timeout:g} s; fondue "
+                    "closed the connection. Check the robot in Desk (is FCI still active, an "
+                    "error?), the network cable, and that no other client uses the robot")
+        elif isinstance(exc, fr.ControlException) and "reflex" in msg.lower():
+            kind = "reflex"
+            errors = _reflex_errors(msg) or self._last_motion_errors(a)
+            reason = ", ".join(errors) or "no reason given"
+            text = (f"{who}: the robot stopped the motion by a reflex{when}: {reason} "
+                    f"(libfranka: {msg}). {_reflex_hint(errors)}; run with --recover to clear "
+                    "the reflex automatically afterwards")
+            f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg,
+                           errors=errors, t=t, stopped=True)
+            a.faulted = True
+            if record and self.fault is None:
+                self.fault = f
+            return f
+        elif isinstance(exc, fr.NetworkException):
+            kind = "network"
+            peer_closed = (a.slot >= 0 and self._wd.peer_closed(a.slot)) or _peer_closed(a.tcp_fd)
+            low = msg.lower()
+            if peer_closed or "server closed connection" in low:
+                cause = "the robot closed the connection"
+            elif "udp receive" in low and "timeout" in low:
+                cause = "the robot stopped sending its state (none for 1 s)"
+            elif "interrupted" in low or "closed" in low or "reset" in low:
+                cause = "the connection to the robot was lost"
+            else:
+                cause = "a network error"
+            text = (f"{who}: {cause} while {what}{when} (libfranka: {msg}). The robot stops "
+                    "by itself when commands stop coming; check the network cable, the robot (Desk) "
+                    "and that nothing else loads this computer's network")
+        elif isinstance(exc, fr.CommandException):
+            kind = "command"
+            text = f"{who}: the robot refused {what}: {msg}"
+        elif isinstance(exc, fr.ControlException):
+            kind = "control"
+            text = f"{who}: the motion was aborted while {what}{when}: {msg}"
+        else:
+            kind = "error"
+            text = f"{who}: {what} failed: {type(exc).__name__}: {msg}"
+        f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg, t=t)
+        a.faulted = True
+        if record and self.fault is None:
+            self.fault = f
+        return f
+
+    def _last_motion_errors(self, a: _Arm) -> list[str]:
+        """The reflex's reason from the robot's state (when libfranka's message has none)."""
+        if a.robot is None:
+            return []
+        self._wd.arm(a.slot, 1.0)
+        try:
+            st = a.robot.read_once()
+            return _reflex_errors(str(st.last_motion_errors))
+        except Exception:  # noqa: BLE001 - only a better message was at stake
+            return []
+        finally:
+            self._wd.disarm(a.slot)
+
+    # ------------------------------------------------------------------ figures
+
+    def realtime_figures(self, steps: slice | None = None) -> dict[str, Any]:
+        """Cycle-time distribution, missed cycles and the robot's command success rate."""
+        n = self._steps
+        sl = steps or slice(0, n)
+        cycle = self._cycle[:n][sl]
+        cycle = cycle[cycle > 0.0] * 1e6
+        compute = self._compute[:n][sl].reshape(-1) * 1e6  # per arm and cycle
+        period = self._period_ms[:n][sl]
+        success = self._success[:n][sl]
+
+        def stats(x: np.ndarray) -> dict[str, float | None]:
+            if x.size == 0:
+                return {"median": None, "p99": None, "max": None}
+            return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
+                    "max": float(np.max(x))}
+
+        missed = {}
+        rate = {}
+        for a in self.arms:
+            p = period[:, a.index].astype(np.int64)
+            missed[a.name] = int(np.maximum(p[1:] - 1, 0).sum()) if len(p) > 1 else 0
+            s = success[:, a.index]
+            rate[a.name] = {"min": float(s.min()) if s.size else None,
+                            "final": float(s[-1]) if s.size else None}
+        return {
+            "scheduling": self.realtime,
+            "scheduling_why": self.realtime_why,
+            "cycles": int(period.shape[0]),
+            "cycle_us": stats(cycle),
+            "compute_us": stats(compute),
+            "budget_us": BUDGET_S * 1e6,
+            "over_budget_cycles": int((compute > BUDGET_S * 1e6).sum()),
+            "missed_cycles": missed,
+            "command_success_rate": rate,
+        }
+
+    def robots_figures(self) -> dict[str, Any]:
+        return {a.name: {"address": a.address, "fci_protocol": a.server_version,
+                         "mode_at_start": a.start_mode, "recovered": a.recovered,
+                         "gravity_model_difference_nm": a.gravity_difference}
+                for a in self.arms}
+
+
+def _vec(v) -> str:
+    return ", ".join(f"{float(x):.2f}" for x in v)
+
+
+def _reflex_hint(errors: list[str]) -> str:
+    e = set(errors)
+    if "communication_constraints_violation" in e:
+        return ("Commands came too late or not at all (20 missed in a row): use a real-time kernel, "
+                "a direct cable, and keep the computer otherwise idle")
+    if "tau_J_range_violation" in e or "controller_torque_discontinuity" in e:
+        return "The commanded torque was beyond what the robot accepts: make the task slower or smaller"
+    if e & {"cartesian_reflex", "joint_reflex"}:
+        return "The robot felt a collision (external force above the thresholds): clear the way"
+    if e & {"joint_position_limits_violation", "joint_velocity_violation"}:
+        return "A joint reached its limit: move the goal or the constraints away from the edge"
+    if any(x.startswith("joint_motion_generator") for x in e):
+        return "The joint velocity command was not smooth enough for the robot"
+    return "See Franka's documentation of these errors"
+
+
+def _peer_closed(fd: int) -> bool:
+    """Whether the robot closed the TCP connection first (libfranka may close its side later)."""
+    if fd < 0:
+        return False
+    from .fci.watchdog import tcp_state
+
+    return tcp_state(fd) in ("CLOSE_WAIT", "LAST_ACK", "CLOSING")
+
+
+def _tcp_fds(address: str) -> list[int]:
+    from .fci.watchdog import robot_sockets
+
+    try:
+        ip = socket.gethostbyname(address)
+    except OSError:
+        return []
+    return robot_sockets(ip)
+
+
+# ---------------------------------------------------------------------- a run on the robots
+
+
+class _Capture:
+    """A run-loop Sink in front of the real one (or none): it keeps the record and the plan,
+    so that a run the robot ended (an exception out of the loop) still has its log and report."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.every = inner.every if inner is not None else 1 << 62
+        self.record = None
+        self.plan = None
+        self.written = 0
+        self.closed = False
+
+    def begin(self, plan) -> None:
+        self.plan = plan
+        if self.inner is not None and hasattr(self.inner, "begin"):
+            self.inner.begin(plan)
+
+    def write(self, record, start: int, stop: int) -> None:
+        self.record = record
+        self.written = stop
+        if self.inner is not None:
+            self.inner.write(record, start, stop)
+
+    def event(self, record, event) -> None:
+        self.record = record
+        if self.inner is not None:
+            self.inner.event(record, event)
+
+    def close(self, record) -> None:
+        self.record = record
+        self.closed = True
+        if self.inner is not None:
+            self.inner.close(record)
+
+    def end_by_fault(self, fault: RobotFault, t: float) -> None:
+        """Flush what the loop had not written, log the robot's reason, close."""
+        record = self.record
+        if record is None or self.closed:
+            return
+        n = record.n
+        if n > self.written:
+            self.write(record, self.written, n)
+        e = record.add_event(t, "stop", fault.arm, fault.message)
+        self.event(record, e)
+        self.close(record)
+
+
+@dataclass
+class FrankaRun:
+    """A run on the robots: the loop's result, the report (run-report spec plus ``robots`` and
+    ``realtime``) and the fault that ended it, if any."""
+
+    result: Any
+    report: dict
+    fault: RobotFault | None
+    backend: FrankaBackend | None = None
+
+
+def run_on_robots(task, robots: dict[str, str], controller: str | None = None, *, realtime: str = "auto",
+                  recover: bool = False, model_error: float = 0.0, seed: int = 0, sink=None,
+                  log_file: str | None = None, log=None, on_cycle=None) -> FrankaRun:
+    """Plan ``task`` from where the robots are, move them to its start, track it, stop cleanly.
+
+    ``robots`` maps each of the task's arms to its address (:func:`parse_robots`). A
+    :class:`RobotFault` during the run ends it (the record up to then is kept, logged and
+    reported); with ``recover`` the faulted arm's reflex is cleared afterwards.
+    """
+    from fondue_cli.run.loop import RunResult, arm_models, run_task
+    from fondue_cli.run.record import TRACK
+    from fondue_cli.run.report import build_report
+
+    nominal = arm_models(task, 0.0)
+    backend = FrankaBackend(robots, nominal, dt=task.dt, realtime=realtime, recover=recover, log=log)
+    capture = _Capture(sink)
+    fault: RobotFault | None = None
+    result = None
+    kw = {"on_cycle": on_cycle} if on_cycle is not None else {}
+    try:
+        result = run_task(task, backend, controller, model_error=model_error, seed=seed, sink=capture, **kw)
+    except RobotFault as f:
+        fault = backend.fault or f
+    except KeyboardInterrupt:  # Ctrl-C: bring the arms to rest, finish, keep the log
+        fault = RobotFault(f"run interrupted (Ctrl-C) at t = {backend.time:.3f} s: the arms were "
+                           "brought to rest and their motions finished", arm="all",
+                           address="", kind="interrupted", t=backend.time, stopped=True)
+        fault.exit_code = 130
+    finally:
+        backend.close(recover=recover and fault is not None)
+    if fault is None and backend.fault is not None:  # failed while finishing
+        fault = backend.fault
+    record = capture.record
+    if result is None:
+        if record is None or capture.plan is None:  # before the motion: nothing to report
+            raise fault
+        capture.end_by_fault(fault, fault.t)
+        arm0 = next(iter(record.arms.values()))
+        phase = arm0.phase[: arm0.n]
+        tracked = int((phase == TRACK).sum())
+        cyc = backend._cycle[: min(backend._steps, len(phase))]
+        wall = float(cyc[phase[: len(cyc)] == TRACK].sum()) if len(cyc) else 0.0
+        result = RunResult(task, capture.plan, record, controller or task.tracking.controller,
+                           backend.name, model_error, ok=False, stopped=fault.stopped,
+                           reason=fault.message, duration_s=tracked * task.dt, wall_s=wall,
+                           stop_kind=fault.kind)
+    elif fault is not None:  # the loop ended, then finishing failed
+        result.ok = False
+        result.reason = fault.message
+        result.stop_kind = fault.kind
+    report = build_report(result, log_file)
+    arm0 = next(iter(result.record.arms.values()))
+    track = np.flatnonzero(arm0.phase[: arm0.n] == TRACK)
+    steps = slice(int(track[0]), int(track[-1]) + 1) if track.size else slice(0, 0)
+    report["robots"] = backend.robots_figures()
+    report["realtime"] = backend.realtime_figures(steps)
+    report["realtime"]["whole_run"] = {k: v for k, v in backend.realtime_figures().items()
+                                       if k in ("cycles", "cycle_us", "compute_us", "missed_cycles")}
+    if fault is not None:
+        report["fault"] = {"arm": fault.arm, "address": fault.address, "kind": fault.kind,
+                           "errors": fault.errors, "robot_message": fault.robot_message, "t": fault.t}
+    return FrankaRun(result, report, fault, backend)
+
+
+def format_realtime(report: dict) -> str:
+    """The 1 kHz loop's figures for people (after :func:`fondue_cli.run.report.format_summary`)."""
+    rt = report.get("realtime") or {}
+    lines = []
+    c, w = rt.get("cycle_us") or {}, rt.get("compute_us") or {}
+    if c.get("median") is not None and w.get("median") is not None:
+        lines.append(f"  1 kHz loop (tracked motion): cycle median {c['median']:.0f} µs / p99 "
+                     f"{c['p99']:.0f} / max {c['max']:.0f} µs; work per cycle median {w['median']:.0f} / "
+                     f"p99 {w['p99']:.0f} / max {w['max']:.0f} µs (budget {rt['budget_us']:.0f} µs, "
+                     f"{rt['over_budget_cycles']} over)")
+    for name, missed in (rt.get("missed_cycles") or {}).items():
+        rate = (rt.get("command_success_rate") or {}).get(name) or {}
+        lo = rate.get("min")
+        lines.append(f"  {name}: {missed} missed cycle{'s' if missed != 1 else ''}, command success "
+                     f"rate min {lo * 100:.0f} %" if lo is not None else
+                     f"  {name}: {missed} missed cycles")
+    if rt.get("scheduling"):
+        lines.append(f"  real-time scheduling: {rt['scheduling']} ({rt.get('scheduling_why')})")
+    return "\n".join(lines)
+
+
+def run_cli(task_file: str, *, robots: tuple[str, ...], controller: str | None, realtime: str,
+            recover: bool, model_error: float, seed: int, log_file: str | None, plot_file: str | None,
+            report_file: str | None, echo=print) -> None:
+    """``fondue run TASK --backend franka``: what the command does after parsing its options."""
+    import json
+
+    from fondue_cli.run.report import format_summary
+    from fondue_cli.task.load import load_task
+
+    if log_file and not log_file.endswith((".mcap", ".npz")):
+        raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
+    task = load_task(task_file)
+    addresses = parse_robots(robots, tuple(task.arms))
+    sink = None
+    if log_file and log_file.endswith(".mcap"):
+        from fondue_cli.logs.run_sink import McapSink
+
+        sink = McapSink(log_file, task, info={"backend": "franka", "controller": controller,
+                                               "model_error": model_error,
+                                               "robots": ", ".join(f"{k}={v}" for k, v in addresses.items())})
+    run = run_on_robots(task, addresses, controller, realtime=realtime, recover=recover,
+                        model_error=model_error, seed=seed, sink=sink, log_file=log_file,
+                        log=lambda line: echo(line))
+    result, report = run.result, run.report
+    if log_file and log_file.endswith(".npz"):
+        result.record.save_npz(log_file)
+    if sink is not None:
+        path = sink.finish(report)
+        report["log"] = str(path)
+    if plot_file:
+        from fondue_cli.logs.plot import plot_result
+
+        plot_result(result, plot_file)
+    summary = format_summary(report)
+    extra = format_realtime(report)
+    if extra:  # the loop's figures with the others, before the "stopped:" line
+        head, sep, tail = summary.partition("\nstopped: ")
+        summary = head + "\n" + extra + (sep + tail if sep else "")
+    echo(summary)
+    if report_file:
+        with open(report_file, "w") as f:
+            json.dump(report, f, indent=2)
+            f.write("\n")
+    if run.fault is not None:
+        raise FondueError(f"run stopped: {run.fault.message}", exit_code=run.fault.exit_code)
+    if result.stopped:
+        raise FondueError(f"run stopped: {result.reason}", exit_code=4)

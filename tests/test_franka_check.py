@@ -1,0 +1,109 @@
+"""`fondue check --backend franka`, and the messages of the franka commands for user mistakes."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from conftest import TASKS
+
+REACH = str(TASKS / "reach.yaml")
+
+
+def _need_pylibfranka():
+    try:
+        import pylibfranka  # noqa: F401
+    except ImportError as err:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
+        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
+
+
+def test_check_reports_a_healthy_robot(run_cli, tmp_path):
+    _need_pylibfranka()
+    from fondue_cli.backends.fci.testing import Emulator
+
+    js, md = tmp_path / "check.json", tmp_path / "check.md"
+    with Emulator() as emu:
+        res = run_cli("check", "--backend", "franka", "--robot", emu.addresses[0], "--json", str(js),
+                      "--markdown", str(md))
+    assert res.code == 0, res.err
+    report = json.loads(js.read_text())
+    assert report["ok"] is True
+    by_name = {c["check"].split(": ", 1)[-1]: c for c in report["checks"]}
+    assert by_name["firmware/library"]["status"] == "ok"
+    assert "protocol v10" in by_name["firmware/library"]["detail"]
+    assert by_name["robot model"]["status"] == "ok"
+    assert by_name["joint positions"]["status"] == "ok"
+    assert by_name["robot mode"]["detail"] == "idle"
+    assert by_name["dynamics model"]["status"] == "ok"
+    motion = by_name["tiny motion"]
+    assert motion["status"] == "ok" and "0 missed cycles" in motion["detail"], motion
+    robot = report["robots"][0]
+    assert robot["motion"]["return_error_rad"] < 1e-3 and robot["motion"]["max_error_rad"] < 1e-3
+    assert report["environment"]["pylibfranka"] == "0.21.3"
+    text = md.read_text()
+    assert text.startswith("# fondue check: franka") and "| tiny motion" not in text  # named per arm
+    assert f"arm1 ({emu.addresses[0]}): tiny motion | ok" in text
+    assert "joint velocity control started" in emu.log and "motion finished" in emu.log
+
+
+def test_check_without_a_robot_says_what_to_check(run_cli):
+    _need_pylibfranka()
+    from fondue_cli.backends.fci.testing import free_loopback
+
+    res = run_cli("check", "--robot", free_loopback(1)[0], "--no-motion")
+    assert res.code == 1 and "Traceback" not in res.err
+    assert "FAIL" in res.out and "connection refused" in res.out and "FCI" in res.out
+
+
+def test_run_franka_needs_an_address_per_arm(run_cli):
+    res = run_cli("run", REACH, "--backend", "franka")
+    assert res.code == 2 and "no robot address for arm 'right'" in res.err
+    assert "--robot right=ADDRESS" in res.err
+    res = run_cli("run", REACH, "--backend", "franka", "--robot", "left=127.0.0.1")
+    assert res.code == 2 and "the task has no arm 'left'" in res.err
+    res = run_cli("run", REACH, "--robot", "right=127.0.0.1")
+    assert res.code == 2 and "options of --backend franka" in res.err
+
+
+def test_run_franka_against_nothing_is_a_clear_error(run_cli):
+    _need_pylibfranka()
+    from fondue_cli.backends.fci.testing import free_loopback
+
+    address = free_loopback(1)[0]
+    res = run_cli("run", REACH, "--backend", "franka", "--robot", f"right={address}")
+    assert res.code == 1 and "Traceback" not in res.err
+    assert f"arm 'right' ({address})" in res.err and "connection refused" in res.err
+
+
+def test_real_time_scheduling_is_enforced_when_asked(run_cli):
+    """auto enforces it off loopback (a real robot) and ignores it for the emulator; enforced on
+    a kernel without real-time capabilities, libfranka refuses and the message says what to do."""
+    _need_pylibfranka()
+    from pathlib import Path
+
+    from fondue_cli.backends.fci.testing import Emulator
+    from fondue_cli.backends.franka import is_loopback
+
+    assert is_loopback("127.0.0.2") and is_loopback("localhost") and not is_loopback("172.16.0.2")
+    rt = Path("/sys/kernel/realtime")
+    if rt.is_file() and rt.read_text().strip() == "1":
+        pytest.skip("this kernel is real-time: libfranka would accept kEnforce")
+    with Emulator() as emu:
+        res = run_cli("run", REACH, "--backend", "franka", "--robot", f"right={emu.addresses[0]}",
+                      "--realtime", "enforce")
+    assert res.code == 1 and "Traceback" not in res.err
+    assert "real-time scheduling" in res.err and "--realtime ignore" in res.err
+    assert "PREEMPT_RT" in res.err
+
+
+def test_fci_sim_serves_loopback_only(run_cli):
+    res = run_cli("fci-sim", "--address", "172.16.0.2")
+    assert res.code == 2 and "not a loopback address" in res.err and "--allow-remote" in res.err
+    res = run_cli("fci-sim", "--arms", "2", "--address", "127.0.0.1")
+    assert res.code == 2 and "one per arm" in res.err
+    res = run_cli("fci-sim", "--fault", "explode@1")
+    assert res.code == 2 and "not a fault" in res.err
