@@ -286,8 +286,9 @@ class PandaModel:
         self._R = tool.rotation
         self._h = d.nle
         self._g = d.g
-        self._p_ro, self._R_ro, self._h_ro, self._g_ro = (
-            _frozen_view(a) for a in (self._p, self._R, self._h, self._g))
+        self._p_ro, self._R_ro, self._h_ro, self._g_ro, self._M_up_ro = (
+            _frozen_view(a) for a in (self._p, self._R, self._h, self._g, d.M))
+        self._M_ready = False
         self._M_inv, self._M_inv_ro = _readonly((n, n))
         self._Lambda, self._Lambda_ro = _readonly((6, 6))
         self._mu, self._mu_ro = _readonly((6,))
@@ -349,7 +350,7 @@ class PandaModel:
         # *classical* acceleration of the tool point (linear part + ω × v correction) is
         # d/dt (J q̇) = J̇ q̇. (The spatial acceleration's linear part is not.)
         np.copyto(self._drift, pin.getFrameClassicalAcceleration(model, d, fid, _LWA).vector)
-        symmetrize_upper(d.M, self._M, self._M_half)  # CRBA fills the upper triangle only
+        self._M_ready = False  # CRBA fills the upper triangle only: M symmetrised on request
         self._c_ready = False  # C q̇ = h − g on request
         self._updated = True
         self._os_ready = False
@@ -386,7 +387,17 @@ class PandaModel:
     def mass_matrix(self) -> np.ndarray:
         """``M(q)`` (7×7), symmetric positive definite (2.1.3)."""
         self._need_update()
+        if not self._M_ready:
+            symmetrize_upper(self.data.M, self._M, self._M_half)
+            self._M_ready = True
         return self._M_ro
+
+    def mass_matrix_upper(self) -> np.ndarray:
+        """``M(q)`` with only its upper triangle valid (what CRBA computes, no copy): for
+        LAPACK/BLAS routines that read one triangle (``dpotrf``, ``dsymv``), one
+        symmetrisation less per cycle. Read-only."""
+        self._need_update()
+        return self._M_up_ro
 
     def nonlinear_effects(self) -> np.ndarray:
         """``h = C(q̇) q̇ + g(q)`` (7), so that ``τ = M q̈ + h`` (2.1.3)."""

@@ -3,7 +3,8 @@
 * :mod:`.state`: :class:`RobotState` (what a backend measures), :class:`Command` (what it gets);
 * :mod:`.reference`: the plan per sample, in the backend's discretisation;
 * :mod:`.lqr`, :mod:`.orientation`: per-axis DP LQT gains, the orientation LQT/MPC on S³;
-* :mod:`.priority`, :mod:`.posture`: position/orientation priority, the nullspace posture;
+* :mod:`.priority`, :mod:`.posture`: position/orientation priority, the nullspace posture
+  (bounded, away from the joint limits, projected orthogonally);
 * :mod:`.ik`, :mod:`.osc`, :mod:`.mpc`: the three trackers; :mod:`.factory`: pick one;
 * :mod:`.safety`: saturation, stop conditions and the hold after a stop.
 """

@@ -29,6 +29,9 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.blas import daxpy as _axpy
+from scipy.linalg.blas import dgemv as _gemv
+from scipy.linalg.blas import dscal as _scal
 
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.panda import READY_Q
@@ -63,7 +66,8 @@ class TaskTracker:
         self.horizon = int(horizon)
         self.integral = float(integral)
         self.resolver = Resolver(priority, weighted=self.weighted)
-        self.posture = Posture(posture if posture is not None else np.array(READY_Q), posture_bandwidth)
+        self.posture = Posture(posture if posture is not None else np.array(READY_Q), posture_bandwidth,
+                               model.limits)
         self.command = Command(mode=self.mode)
         self.t0 = 0.0
         self.k = 0
@@ -76,7 +80,6 @@ class TaskTracker:
         self._e_pos = self.e[:3]
         self.phi = self.e[3:]
         self.nu = np.zeros(6)  # measured task velocity (lag-corrected)
-        self._lag_drift = np.zeros(6)
         self._cross = np.zeros((3, 2))
         self.task = np.zeros(6)  # the task command: acceleration or velocity [linear; angular]
         self._RRt = np.zeros((3, 3))
@@ -87,9 +90,10 @@ class TaskTracker:
         self.s_max = np.full(6, np.inf)
         self._s_min = np.full(6, -np.inf)
         self.rho = 1.0
+        self._dt_rho = self.dt
         self.ki = 0.0
+        self._lag = self.disc.lag if self.order == 2 and self.disc.semi_implicit else 0.0
         self.e_max = np.array([max_position_error or 0.01] * 3 + [max_orientation_error or 0.1] * 3)
-        self._de = np.zeros(6)
 
     def set_reference(self, reference: Reference) -> None:
         """Follow another reference (same discretisation), e.g. after settling."""
@@ -105,6 +109,7 @@ class TaskTracker:
             return
         self.ki = float(K[0, -1])
         self.rho = float(system.A[-1, -1])
+        self._dt_rho = self.dt / self.rho
         self.s_max[:] = kp * self.e_max / self.ki
         self._s_min[:] = -self.s_max
 
@@ -135,16 +140,16 @@ class TaskTracker:
         ex, ey, ez, wx, wy, wz = e.tolist()
         self.position_error = math.sqrt(ex * ex + ey * ey + ez * ez)
         self.orientation_error = math.sqrt(wx * wx + wy * wy + wz * wz)
-        np.matmul(m.jacobian(), state.dq, out=self.nu)
-        if self.order == 2 and self.disc.semi_implicit:
-            np.multiply(m.jdot_qdot(), self.disc.lag, out=self._lag_drift)
-            self.nu -= self._lag_drift
+        if self._lag:  # ν = J q̇ − lag J̇q̇ (BLAS: y ← α A x + β y)
+            np.copyto(self.nu, m.jdot_qdot())
+            _gemv(1.0, m.jacobian().T, state.dq, -self._lag, self.nu, trans=1, overwrite_y=1)
+        else:
+            np.matmul(m.jacobian(), state.dq, out=self.nu)
         self._command(state, k)
-        if self.ki:
+        if self.ki:  # s ← clip(ρ s + dt e, ±s_max) = clip(ρ (s + (dt/ρ) e))
             s = self.s
-            s *= self.rho
-            np.multiply(e, self.dt, out=self._de)
-            s += self._de
+            _axpy(e, s, a=self._dt_rho)
+            _scal(self.rho, s)
             np.minimum(s, self.s_max, out=s)
             np.maximum(s, self._s_min, out=s)
         return self.command

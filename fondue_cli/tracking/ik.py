@@ -10,8 +10,9 @@ second-order kinematics (2.1.2) of the step, ``p(q + dt q̇) = p + dt J q̇ + dt
 that the arm lands on pₖ₊₁ to O(dt³). Orientation: the single-integrator LQT/MPC on S³
 (:mod:`.orientation`) with the step's mean angular velocity as feedforward,
 ``w* = ũ + k φ + k_i s_R + f_k − (dt/2) J̇_R q̇`` (s the integral state of :mod:`.base`,
-absent when ``integral`` = 0). Then ``q̇ = J⁺ [ẋ*; w*] + N q̇₀`` with the posture q̇₀ (4.2.4)
-in the nullspace (:mod:`.priority`).
+absent when ``integral`` = 0). Then ``q̇ = J⁺ [ẋ*; w*] + N sat(N_λ q̇₀)`` with the posture
+``q̇₀ = k e(q)`` (4.2.4; e: towards q_stable and away from the joint limits, :mod:`.posture`)
+in the nullspace, its speed bounded after the projection (:mod:`.priority`).
 
 J⁺ is the damped pseudo-inverse with W = I, ``J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹`` (2.1.2 with the
 identity weight; the thesis picks W = M), and N = I − J⁺J the orthogonal projector, so the
@@ -20,8 +21,10 @@ reduces ‖q_stable − q‖. With the M-weighted J⁺ the projector ``N_M = I �
 oblique and ``N_M q̇₀`` need not descend: M couples the self-motion with joints whose
 posture error it cannot reduce. On tasks/vase.yaml, as joint 2 nears 0 and joints 1 and 3
 line up, it drove them *away* from the posture, then, past the crossing, back at their
-velocity limit (655 µm of error); with W = I the same path peaks at 55 % of the limit,
-like ``osc``, whose M-weighted resolution is of accelerations (and dynamically consistent).
+velocity limit (655 µm of error); with W = I the same path peaks at 55 % of the limit.
+``osc`` and ``mpc`` resolve their tasks with W = M but project their posture orthogonally too
+(:mod:`.priority`: the same oblique-projection effect stopped them on the FondueBot's first
+motion).
 """
 
 from __future__ import annotations
@@ -71,4 +74,4 @@ class IKTracker(TaskTracker):
         v -= self._ui
         self._v_R -= self.half_phi_cross(self.ang[k])[:, 0]
         dq0 = self.posture.velocity(state.q)
-        self.resolver.velocity(m, v, dq0, self.command.dq)
+        self.resolver.velocity(m, v, dq0, self.command.dq, self.posture.max_speed)

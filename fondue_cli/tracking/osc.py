@@ -10,14 +10,21 @@ absent when ``integral`` = 0). Orientation: the LQT/MPC on S³ of :mod:`.orienta
 ``ẇ* = ũₖ + k_p φ + k_v (w̃ₖ − ν_R) + k_i s_R + f_k``, φ = log(R_plan Rᵀ), with
 the reference's angular velocity and acceleration transported to the current orientation
 and f_k the horizon's defect term. The torque is ``τ = Jᵀ(Λ [ẍ*; ẇ*] + μ + p) + Nᵀ(M q̈₀ + h)``
-with the true Λ (2.1.3) and the posture q̈₀ in the nullspace (:mod:`.priority`,
-:mod:`.posture`): the thesis's "identity Λ" hotfix (4.1.3) is not needed — Λ's small
+with the true Λ (2.1.3): the thesis's "identity Λ" hotfix (4.1.3) is not needed — Λ's small
 rotational rows are the wrist's small inertia, and the exact model accelerates it as asked.
+
+The posture (:mod:`.posture`) is a damper towards a bounded nullspace velocity,
+``q̈₀ = 2k (sat(N_λ k e/2) − N_λ q̇)`` (= ``N_λ (k² e − 2k q̇)`` unbounded), with N_λ the
+*orthogonal* projector (:meth:`~.priority.Resolver.nullspace_acceleration`): Nᵀ M q̈₀ then
+accelerates the self-motion down ‖q_stable − q‖², where the thesis's ``Nᵀ M (k² e − 2k q̇)``
+(the dynamically consistent, M-weighted projection) follows ``nᵀM e`` and ran away on the
+FondueBot's first motion (see :mod:`.priority`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.blas import dgemv as _gemv
 
 from .base import TaskTracker
 from .lqr import axis_system, stationary_gain
@@ -41,8 +48,10 @@ class OSCTracker(TaskTracker):
         self._ev = self.xi[6:12]
         # the policy's gains on [e; ev; s]: G = [k_p I, k_v I, k_i I] (6×18)
         self.G = np.hstack([self.kp * np.eye(6), self.kv * np.eye(6), self.ki * np.eye(6)])
+        self._GT = self.G.T  # Fortran-ordered, for BLAS
         self._ev_R = self._ev[3:]
         self._a_R = self.task[3:]
+        self._nu0 = self.resolver.nu0  # the posture writes ν₀ into the resolver's buffer
         self._on_reference()
 
     def _on_reference(self) -> None:
@@ -56,8 +65,8 @@ class OSCTracker(TaskTracker):
     def _gains(self, k: int, e: np.ndarray, ev: np.ndarray, out: np.ndarray) -> None:
         """``out = ff + k_p e + k_v ev + k_i s`` (6): the LQT's policy (mpc changes the
         position rows)."""
-        np.matmul(self.G, self.xi, out=out)  # e, ev are self.xi's views
-        out += self.ff[k]
+        np.copyto(out, self.ff[k])
+        _gemv(1.0, self._GT, self.xi, 1.0, out, trans=1, overwrite_y=1)  # e, ev: views of xi
 
     def _command(self, state: RobotState, k: int) -> None:
         ev = self._ev
@@ -67,5 +76,7 @@ class OSCTracker(TaskTracker):
         a = self.task
         self._gains(k, self.e, ev, a)
         self._a_R -= T[:, 1]
-        ddq0 = self.posture.acceleration(state.q, state.dq)
+        P = self.posture
+        nu0 = P.spring(state.q, self._nu0)  # written into the resolver's buffer
+        ddq0 = self.resolver.nullspace_acceleration(self.model, nu0, state.dq, 2.0 * P.k, P.max_speed)
         self.resolver.torque(self.model, a, ddq0, self.command.tau)

@@ -25,6 +25,9 @@ import math
 
 import numpy as np
 
+from scipy.linalg.blas import ddot as _dot
+from scipy.linalg.blas import idamax as _idamax
+
 from fondue_cli.robot.model import JointLimits, PandaModel
 
 from .state import TORQUE, VELOCITY, Command, RobotState
@@ -79,14 +82,16 @@ class Guard:
         self.value = 0.0
         self.bound = 0.0
         self._clipped = np.zeros(7)
-        # the cycle's checks as three scaled maxima (one of them > 1, or NaN, is a finding):
-        # |q − q_mid| / q_half, |q̇| / q̇_stop, |u| / u_max
+        # the cycle's checks as one vector of scaled values (one of them beyond ±1, or NaN, is
+        # a finding): (q − q_mid) / q_half, q̇ / q̇_stop, u / u_max
         self._q_mid = 0.5 * (self.q_hi + self.q_lo)
         self._q_inv_half = 2.0 / (self.q_hi - self.q_lo)
+        self._q_off = self._q_mid * self._q_inv_half
         self._dq_inv = 1.0 / self.dq_stop
         self._u_inv = 1.0 / self.cmd_max
         self._neg_cmd_max = -self.cmd_max
-        self._x = np.zeros(7)
+        self._z = np.zeros(21)
+        self._zq, self._zdq, self._zu = self._z[0:7], self._z[7:14], self._z[14:21]
         self._pe_max = math.inf if max_position_error is None else float(max_position_error)
         self._oe_max = math.inf if max_orientation_error is None else float(max_orientation_error)
 
@@ -95,25 +100,21 @@ class Guard:
         """Check the cycle, saturate ``command`` in place; returns :data:`OK` or a stop code.
 
         In order: NaN anywhere, a position limit, the measured velocity limit, the tracking
-        error bounds, then the command's limit (saturation). Each limit test is one scaled
-        maximum, ``max |x − c| / r ≤ 1``, which is also false for a NaN.
+        error bounds, then the command's limit (saturation). The limit tests are one scaled
+        maximum, ``max |x − c| / r ≤ 1`` over the 21 values (BLAS ``idamax``), and a NaN
+        anywhere makes their sum of squares NaN, which fails the test too.
         """
         q, dq = state.q, state.dq
         u = command.tau if self.mode == TORQUE else command.dq
-        x = self._x
-        np.subtract(q, self._q_mid, out=x)
-        np.abs(x, out=x)
-        x *= self._q_inv_half
-        q_ok = x.max() <= 1.0
-        np.abs(dq, out=x)
-        x *= self._dq_inv
-        dq_ok = x.max() <= 1.0
-        np.abs(u, out=x)
-        x *= self._u_inv
-        u_max = x.max()
-        if not (q_ok and dq_ok and u_max <= 1.0 and position_error <= self._pe_max
+        z = self._z
+        np.multiply(q, self._q_inv_half, out=self._zq)
+        self._zq -= self._q_off
+        np.multiply(dq, self._dq_inv, out=self._zdq)
+        np.multiply(u, self._u_inv, out=self._zu)
+        if not (abs(z[_idamax(z)]) <= 1.0 and _dot(z, z) <= 21.0 and position_error <= self._pe_max
                 and orientation_error <= self._oe_max):
-            return self._finding(q, dq, u, position_error, orientation_error, u_max)
+            return self._finding(q, dq, u, position_error, orientation_error,
+                                 float(np.abs(self._zu).max()))
         self.saturated_for = 0
         return OK
 
