@@ -13,7 +13,9 @@ parameters:
   persons: 2
 scene: scenes/fonduebot.yaml
 planner: {knot_dt: 0.01}
-tracking: {controller: osc}
+tracking:
+  controller: osc
+  posture: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # every motion relaxes towards home
 steps:
   # -- 1. wine ---------------------------------------------------------------------------
   - name: reach the bottle
@@ -23,7 +25,7 @@ steps:
         right:
           goal: {relative_to: wine_bottle.grasp, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}
       constraints:
-        - {type: approach, arm: right, at: 0.7, axis: [-1, 0, 0], distance: 0.10}   # from the side
+        - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}   # from the side
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.03}           # above the table
     on_failure: {retry: 1}
   - name: grasp the bottle
@@ -32,7 +34,7 @@ steps:
     move:
       duration: 1.5
       arms:
-        right: {goal: {relative_to: wine_bottle.grasp, position: [-0.12, 0.0, 0.0]}}   # straight up
+        right: {goal: {relative_to: wine_bottle, position: [0.0, 0.0, 0.14]}}   # 12 cm straight up
   - name: carry the bottle over the pot, upright
     move:
       duration: 3.0
@@ -47,8 +49,8 @@ steps:
         right:
           goal:
             relative_to: caquelon.opening
-            position: [0.0, -0.09, 0.10]
-            orientation: {rpy_deg: [-90, -10, -90]}     # tipped 100 degrees towards the pot
+            position: [0.0, -0.09, 0.17]
+            orientation: {rpy_deg: [-50, -10, -90]}     # tipped 100 degrees towards the pot
   - name: pour the wine
     wait: {until: "wine_bottle.wine_ml <= 1", timeout: 30}
   - name: bottle upright again
@@ -56,16 +58,21 @@ steps:
       duration: 2.0
       arms:
         right:
-          goal: {relative_to: caquelon.opening, position: [0.0, -0.09, 0.20], orientation: {rpy_deg: [0, 90, 0]}}
+          goal: {relative_to: caquelon.opening, position: [0.0, -0.09, 0.20], orientation: {rpy_deg: [0, 90, -40]}}
   - name: put the bottle back
     move:
       duration: 3.0
       arms:
-        right: {goal: {relative_to: bottle_place, position: [0.0, 0.0, 0.12]}}
+        right: {goal: {relative_to: bottle_place, position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, -40]}}}
       constraints:
-        - {type: approach, arm: right, at: 0.7, axis: [0, 0, 1], distance: 0.10}
+        - {type: approach, arm: right, at: 0.7, axis: [0, 0, 1], distance: 0.10}   # down onto its place
   - name: release the bottle
     gripper: {arm: right, release: true}
+  - name: back away from the bottle
+    move:
+      duration: 2.0
+      arms:
+        right: {goal: {relative_to: bottle_place, position: [-0.08, 0.07, 0.12]}}   # back and up
   # -- 2. warm the wine ------------------------------------------------------------------
   - name: warm the wine to 73 degrees C
     wait: {until: "pot_temperature >= 73", timeout: 900}
@@ -104,9 +111,16 @@ steps:
     move:
       duration: 3.0
       arms:
-        left: {goal: {relative_to: cheese_place, position: [0.0, 0.0, 0.05], orientation: {rpy_deg: [180, 0, 0]}}}
+        left: {goal: {relative_to: cheese_place, position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [180, 0, 0]}}}
+      constraints:
+        - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.10}
   - name: release the pack
     gripper: {arm: left, release: true}
+  - name: lift the hand off the pack
+    move:
+      duration: 1.5
+      arms:
+        left: {goal: {relative_to: cheese_place, position: [0.0, 0.0, 0.17]}}
   # -- 4. stir --------------------------------------------------------------------------
   - name: left to the handle, right to the spatula
     move:
@@ -118,7 +132,7 @@ steps:
           goal: {relative_to: spatula.grasp, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}
       constraints:
         - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.08}
-        - {type: approach, arm: right, at: 0.7, axis: [-1, 0, 0], distance: 0.10}
+        - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}
         - {type: separation, arms: [left, right], distance: 0.25}   # the hands never close
   - name: hold the pot
     gripper: {arm: left, grasp: caquelon.handle}
@@ -129,7 +143,7 @@ steps:
       duration: 3.0
       arms:
         left: {goal: here}                    # holds the pot
-        right: {goal: {relative_to: caquelon.opening, position: [0.0, 0.0, 0.14]}}
+        right: {goal: {relative_to: caquelon.opening, position: [0.0, -0.02, 0.10], orientation: {rpy_deg: [0, 90, 0]}}}
       constraints:
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.2, during: [0.0, 0.6]}
         - {type: separation, arms: [left, right], distance: 0.12}
@@ -140,16 +154,16 @@ steps:
       steps:
         - move:
             duration: 1.0
-            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.04, 0.0, 0.14]}}}
+            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.04, -0.02, 0.10]}}}
         - move:
             duration: 1.0
-            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.0, 0.04, 0.14]}}}
+            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.0, 0.02, 0.10]}}}
         - move:
             duration: 1.0
-            arms: {right: {goal: {relative_to: caquelon.opening, position: [-0.04, 0.0, 0.14]}}}
+            arms: {right: {goal: {relative_to: caquelon.opening, position: [-0.04, -0.02, 0.10]}}}
         - move:
             duration: 1.0
-            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.0, -0.04, 0.14]}}}
+            arms: {right: {goal: {relative_to: caquelon.opening, position: [0.0, -0.06, 0.10]}}}
   - name: spatula out of the pot
     move:
       duration: 2.0
@@ -159,9 +173,16 @@ steps:
     move:
       duration: 3.0
       arms:
-        right: {goal: {relative_to: spatula_place, position: [0.0, 0.0, 0.04], orientation: {rpy_deg: [0, 90, 0]}}}
+        right: {goal: {relative_to: spatula_place, position: [0.0, 0.0, 0.04], orientation: {rpy_deg: [0, 90, -40]}}}
+      constraints:
+        - {type: approach, arm: right, at: 0.7, axis: [0, 0, 1], distance: 0.10}
   - name: release the spatula
     gripper: {arm: right, release: true}
+  - name: back away from the spatula
+    move:
+      duration: 2.0
+      arms:
+        right: {goal: {relative_to: spatula_place, position: [-0.09, 0.08, 0.04]}}
   # -- 5. serve -------------------------------------------------------------------------
   - name: serve the fondue
     move:

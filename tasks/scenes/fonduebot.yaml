@@ -23,14 +23,14 @@ objects:
       handle: {position: [0.0, 0.17, 0.03], orientation: {rpy_deg: [180, 0, -90]}}  # from above, across
       opening: {position: [0.0, 0.0, 0.05]}
   probe:                                      # the PT1000, clipped on the pot's rim
-    position: [0.55, -0.085, 0.15]
+    position: [0.635, 0.0, 0.15]
     shape: {cylinder: {radius: 0.004, height: 0.12}}
   wine_bottle:                                # 1.4 dl: 0.7 dl per person
-    position: [0.45, -0.32, 0.09]
+    position: [0.58, -0.33, 0.09]
     shape: {cylinder: {radius: 0.03, height: 0.18}}
     mass: 0.35
     frames:
-      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, 0]}}   # from the side, fingers across
+      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, -40]}}   # from the side, fingers across
       mouth: {position: [0.0, 0.0, 0.09]}
     contents: {wine_ml: 70 * persons}
   cheese_pack:                                # 400 g: 200 g per person
@@ -49,11 +49,11 @@ objects:
     shape: {box: {size: [0.015, 0.03, 0.20]}}
     mass: 0.06
     frames:
-      grasp: {position: [0.0, 0.0, 0.04], orientation: {rpy_deg: [0, 90, 0]}}
+      grasp: {position: [0.0, 0.0, 0.04], orientation: {rpy_deg: [0, 90, -40]}}
       tip: {position: [0.0, 0.0, -0.10]}
   serving_place:                              # where the fondue is served (a marker: no shape)
     position: [0.60, 0.30, 0.09]
-  bottle_place: {position: [0.45, -0.32, 0.09]}   # where things are put back
+  bottle_place: {position: [0.58, -0.33, 0.09]}   # where things are put back
   cheese_place: {position: [0.45, 0.32, 0.03]}
   spatula_place: {position: [0.60, -0.45, 0.20]}
 sensors:

@@ -1,0 +1,124 @@
+"""The FondueBot, end to end in the simulated kitchen, judged by the simulation's own state."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.recipe.report import build_recipe_report
+from fondue_cli.recipe.runner import RecipeRunner
+from fondue_cli.recipe.sweep import far_away, sweep
+from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.task.recipe import load_recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPE = ROOT / "tasks" / "fondue.yaml"
+BURN_LIMIT_C = 90.0
+
+
+@pytest.fixture(scope="module")
+def recipe():
+    return load_recipe(RECIPE)
+
+
+@pytest.fixture(scope="module")
+def fondue(recipe):
+    """The whole recipe, once for the module: (result, report, world state after it)."""
+    with RecipeWorld(recipe.scene, recipe.env()) as world:
+        result = RecipeRunner(recipe, world).run()
+        report = build_recipe_report(result, world, "osc")
+        state = dict(contents={k: dict(v) for k, v in world.state.contents.items()},
+                     spilled=dict(world.state.spilled),
+                     temperature=world.state.pots["pot_temperature"].temperature,
+                     max_temperature=world.state.max_temperature["pot_temperature"],
+                     pot=world.poses["caquelon"][0].copy(), serving=world.poses["serving_place"][0].copy(),
+                     held=dict(world.held))
+    return result, report, state
+
+
+def test_the_fondue_is_made(fondue, recipe):
+    result, report, state = fondue
+    assert result.ok, result.reason
+    persons = recipe.parameters["persons"]
+    pot = state["contents"]["caquelon"]
+    assert pot["wine_ml"] >= 0.95 * 70 * persons  # 0.7 dl per person
+    assert pot["cheese_g"] >= 0.95 * 200 * persons  # 200 g per person
+    assert sum(state["spilled"].values()) < 0.05 * (70 + 200) * persons
+    assert state["temperature"] >= 73.0
+    assert state["max_temperature"] <= BURN_LIMIT_C
+    # served: the pot stands at the serving place, and nobody holds it any more
+    assert np.linalg.norm(state["pot"][:2] - state["serving"][:2]) < 0.02
+    assert state["held"] == {}
+
+
+def test_no_collision_and_no_command_beyond_the_limits(fondue):
+    result, report, _ = fondue
+    assert not any(e.kind == "collision" for e in result.events)
+    for arm, a in report["arms"].items():
+        assert a["peak_torque_fraction"] <= 1.0 + 1e-9, arm
+        assert a["peak_joint_velocity_fraction"] <= 1.0, arm
+        assert a["position_error_m"]["max"] < 0.01, arm
+
+
+def test_the_report_follows_the_run_report_spec(fondue):
+    _, report, _ = fondue
+    for key in ("fondue", "task", "backend", "controller", "model_error", "ok", "stopped", "reason",
+                "duration_s", "wall_s", "real_time_factor", "control_step_us", "arms", "log", "steps"):
+        assert key in report
+    assert all({"name", "ok", "duration_s", "reason"} <= set(s) for s in report["steps"])
+    json.dumps(report)  # JSON-able
+    # the waits were fast-forwarded: minutes of heating in far fewer seconds of wall time
+    assert report["duration_s"] > 180.0 and report["wall_s"] < report["duration_s"] / 3
+
+
+def test_a_missed_grasp_stops_safely(recipe):
+    with RecipeWorld(recipe.scene, recipe.env()) as world:
+        runner = RecipeRunner(recipe, world)
+        assert runner._run_with_retries(recipe.steps[0])  # the hand is at the bottle's grasp frame
+        body = world.bodies["wine_bottle"]
+        p, q = world.poses["wine_bottle"]
+        world.poses["wine_bottle"] = (p + np.array([0.05, 0.0, 0.0]), q)  # someone moved it
+        pb.resetBasePositionAndOrientation(body, (p + [0.05, 0, 0]).tolist(), quat.to_xyzw(q).tolist(),
+                                           physicsClientId=world.cid)
+        result = runner.run(from_step=1)
+        assert not result.ok and result.stopped
+        assert "grasp the bottle" in result.reason and "not where the grasp expects it" in result.reason
+        assert 1 not in world.held
+
+
+def test_a_sensor_timeout_fails_the_wait(recipe, tmp_path):
+    f = tmp_path / "impatient.yaml"
+    f.write_text(f"""fondue: 1
+recipe: impatient
+parameters: {{persons: 2}}
+scene: {ROOT / 'tasks' / 'scenes' / 'fonduebot.yaml'}
+steps:
+  - {{name: wait for nothing, wait: {{until: "pot_temperature >= 73", timeout: 20}}}}
+""")
+    r = load_recipe(f)
+    with RecipeWorld(r.scene, r.env()) as world:
+        result = RecipeRunner(r, world).run()
+    assert not result.ok
+    assert "'pot_temperature >= 73' did not hold within 20 s" in result.reason
+
+
+def test_an_object_out_of_reach_fails_with_a_reason(recipe):
+    scene = far_away(recipe.scene, "wine_bottle", 1.5)
+    variant = dataclasses.replace(recipe, scene=scene)
+    with RecipeWorld(scene, variant.env()) as world:
+        result = RecipeRunner(variant, world).run()
+    assert not result.ok
+    assert result.steps[-1].name == "reach the bottle"
+    assert "cannot reach" in result.reason
+
+
+def test_the_same_recipe_works_on_perturbed_kitchens(recipe):
+    report = sweep(recipe, 2, seed=1)
+    assert report["success_rate"] == 1.0, [r["reason"] for r in report["runs"]]
+    assert all(r["perturbation"] != "the scene as written" for r in report["runs"])
