@@ -13,9 +13,6 @@ triangle of P.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -23,6 +20,8 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from fondue_cli.quiet import quiet_c_output
 
 # Clarabel status -> the word fondue reports (the plan file's "solver.status").
 _STATUS = {
@@ -207,7 +206,7 @@ def kkt_solve(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, b: np.ndarray
     for reg in (0.0, 1e-13, 1e-11):
         M = KKT if reg == 0.0 else (KKT + sp.diags(np.concatenate([np.full(n, reg), np.full(m, -reg)]))).tocsc()
         try:
-            with _quiet_c_output():  # SuperLU's BLAS prints "illegal value" on a singular matrix
+            with quiet_c_output():  # SuperLU's BLAS prints "illegal value" on a singular matrix
                 lu = spla.splu(M, permc_spec="COLAMD")
         except RuntimeError:  # exactly singular: dependent rows in the working set
             continue
@@ -221,32 +220,3 @@ def kkt_solve(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, b: np.ndarray
         if np.all(np.isfinite(w)) and np.max(np.abs(r)) <= bound:
             return w[:n], w[n:]
     return None
-
-
-@contextlib.contextmanager
-def _quiet_c_output():
-    """Silence file descriptors 1 and 2 (a C library's own messages) within the block."""
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (AttributeError, ValueError, OSError):
-            pass
-    saved = []
-    try:
-        null = os.open(os.devnull, os.O_WRONLY)
-    except OSError:
-        yield
-        return
-    try:
-        for fd in (1, 2):
-            try:
-                saved.append((fd, os.dup(fd)))
-                os.dup2(null, fd)
-            except OSError:
-                pass
-        yield
-    finally:
-        for fd, copy in saved:
-            os.dup2(copy, fd)
-            os.close(copy)
-        os.close(null)
