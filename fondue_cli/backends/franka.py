@@ -122,8 +122,10 @@ def is_loopback(address: str) -> bool:
         return False
 
 
-def parse_robots(specs: tuple[str, ...] | list[str], arm_names: tuple[str, ...]) -> dict[str, str]:
-    """``--robot NAME=ADDRESS`` options → {arm: address}, every arm of the task given once."""
+def parse_robots(specs: tuple[str, ...] | list[str], arm_names: tuple[str, ...],
+                 defaults: dict[str, str | None] | None = None) -> dict[str, str]:
+    """``--robot NAME=ADDRESS`` options → {arm: address}, every arm of the task given once;
+    an arm without one takes the task's ``address:`` (``defaults``)."""
     out: dict[str, str] = {}
     for spec in specs:
         name, sep, addr = spec.partition("=")
@@ -137,12 +139,16 @@ def parse_robots(specs: tuple[str, ...] | list[str], arm_names: tuple[str, ...])
         if name in out:
             raise FondueError(f"--robot {name} is given twice", exit_code=2)
         out[name] = addr
+    for n, addr in (defaults or {}).items():
+        if n not in out and addr:
+            out[n] = addr
     missing = [n for n in arm_names if n not in out]
     if missing:
         example = " ".join(f"--robot {n}=ADDRESS" for n in missing)
         raise FondueError(f"no robot address for arm{'s' if len(missing) > 1 else ''} "
-                          f"{', '.join(repr(n) for n in missing)}: give {example} (the FCI address "
-                          "of each arm's control box; `fondue fci-sim` prints the emulator's)", exit_code=2)
+                          f"{', '.join(repr(n) for n in missing)}: give {example} or `address:` "
+                          "under the arm in the task (the FCI address of each arm's control box; "
+                          "`fondue fci-sim` prints the emulator's)", exit_code=2)
     if len(set(out.values())) != len(out):
         raise FondueError("two arms have the same robot address: each Panda has its own control box "
                           "and address", exit_code=2)
@@ -970,7 +976,7 @@ def run_cli(task_file: str, *, robots: tuple[str, ...], controller: str | None, 
     if log_file and not log_file.endswith((".mcap", ".npz")):
         raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
     task = load_task(task_file)
-    addresses = parse_robots(robots, tuple(task.arms))
+    addresses = parse_robots(robots, tuple(task.arms), {n: a.address for n, a in task.arms.items()})
     sink = None
     if log_file and log_file.endswith(".mcap"):
         from fondue_cli.logs.run_sink import McapSink

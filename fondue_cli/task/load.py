@@ -394,9 +394,10 @@ class _TaskBuilder:
         what = f"arms.{name}"
         if self.context is not None:
             return self._step_arm(name, node, key_mark, system)
-        am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start"))
+        am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start", "address"))
         if am is None:
             return None
+        address = r.string(am.get("address"), f"{what}.address") if "address" in am else None
         robot = r.string(am.get("robot"), f"{what}.robot", ROBOTS) if "robot" in am else "panda"
         base_p, base_q = np.zeros(3), np.array([1.0, 0, 0, 0])
         if "base" in am:
@@ -424,7 +425,7 @@ class _TaskBuilder:
                     "positions only and stops at the goal", am.get("goal"),
                     "leave velocity out, or plan with system: double_integrator")
             return None
-        return m.Arm(name, robot, base_p, base_q, home, start, goal, key_mark)
+        return m.Arm(name, robot, base_p, base_q, home, start, goal, key_mark, address)
 
     def _step_arm(self, name: str, node: YNode, key_mark: Mark, system: str | None) -> m.Arm | None:
         """An arm of a recipe's motion: base from the scene, start where the arm is now."""

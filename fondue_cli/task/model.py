@@ -50,6 +50,7 @@ class Arm:
     start: Pose | None
     goal: Pose
     mark: Mark | None = None
+    address: str | None = None  # the FCI address of this arm's Panda (--backend franka)
 
     @property
     def planned_start(self) -> Pose:
