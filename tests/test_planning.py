@@ -299,3 +299,83 @@ constraints:
                                     .replace(", distance: 0.2", ""), "free.yaml"))
     fa, fb = free.arms["a"].samples.position, free.arms["b"].samples.position
     assert np.linalg.norm(fa - fb, axis=1).min() < 0.15  # without it the tools pass within 0.1 m
+
+
+HAND_TASK = """
+fondue: 1
+duration: 2.0
+objects:
+  vase: {position: [0.4, 0.0, 0.40], shape: {cylinder: {radius: 0.03, height: 0.2}}}
+arms:
+  right:
+    base: {position: [0, 0, 0]}
+    start: {position: [0.4, -0.2, 0.3], orientation: {rpy_deg: [180, 0, 0]}}
+    goal: {position: [0.4, 0.2, 0.3], orientation: {rpy_deg: [180, 0, 0]}}
+constraints:
+  - {type: keep_out, arm: right, around: vase, clearance: 0.05, point: wrist}
+"""
+
+
+def test_hand_points_are_the_model_frames():
+    """`point: wrist` / `flange` are panda_link7's and panda_link8's origins in the tool frame."""
+    import pinocchio as pin
+
+    from fondue_cli.robot import panda
+    from fondue_cli.robot.model import PandaModel
+
+    model = PandaModel()
+    d = model.query_data
+    q = np.array([0.3, -0.5, 0.2, -2.0, 0.4, 1.8, 0.1])
+    pin.forwardKinematics(model.model, d, q)
+    pin.updateFramePlacements(model.model, d)
+    tool = d.oMf[model.tool_frame_id]
+    for name, frame in (("wrist", "panda_link7"), ("flange", "panda_link8")):
+        X = tool.inverse() * d.oMf[model.model.getFrameId(frame)]
+        assert np.allclose(X.translation, panda.HAND_POINTS[name], atol=1e-4), name
+
+
+def test_keep_out_on_the_wrist_around_a_cylinder():
+    """The wrist (0.21 m behind the tool, above it when the tool points down) keeps the
+    clearance from the vase's axis segment at every sample, measured from the plan's own
+    position and orientation; without the constraint the wrist would go through the vase."""
+    from fondue_cli.geometry import quaternion as quat
+    from fondue_cli.robot.panda import HAND_POINTS
+
+    def wrist_clearance(plan):
+        s = plan.arms["right"].samples
+        w = s.position + quat.to_matrix(s.orientation) @ np.array(HAND_POINTS["wrist"])
+        a, b = np.array([0.4, 0.0, 0.30]), np.array([0.4, 0.0, 0.50])  # the vase's axis
+        u = np.clip((w - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        return np.linalg.norm(w - (a + u[:, None] * (b - a)), axis=1).min() - 0.03
+
+    plan = plan_task(load_task_text(HAND_TASK, "hand.yaml"))
+    (r,) = plan.constraints
+    assert r.satisfied and r.details["steps"] >= 1
+    assert wrist_clearance(plan) >= 0.05 - 1e-6
+    assert r.details["min_distance"] == pytest.approx(wrist_clearance(plan) + 0.03, abs=1e-9)
+    free = plan_task(load_task_text(HAND_TASK.replace("keep_out", "halfspace").replace(
+        "around: vase, clearance: 0.05, point: wrist", "normal: [0, 0, 1], offset: -1"), "free.yaml"))
+    assert wrist_clearance(free) < 0.0  # the straight route: through the vase
+
+
+def test_keep_out_straight_through_the_middle():
+    """A straight route through the sphere's centre: the radial normals flip within a few
+    samples, which no motion under a speed bound can follow (the first convex step would be
+    infeasible); the samples inside share one normal and the plan goes round (over it)."""
+    text = """
+fondue: 1
+duration: 2.0
+arms:
+  right:
+    base: {position: [0, 0, 0]}
+    start: {position: [0.5, -0.25, 0.3]}
+    goal: {position: [0.5, 0.25, 0.3]}
+constraints:
+  - {type: keep_out, arm: right, center: [0.5, 0.0, 0.3], radius: 0.1}
+  - {type: box, arm: right, speed_max: 1.0}
+"""
+    plan = plan_task(load_task_text(text, "middle.yaml"))
+    s = plan.arms["right"].samples
+    d = np.linalg.norm(s.position - [0.5, 0.0, 0.3], axis=1)
+    assert d.min() >= 0.1 - 1e-7
+    assert s.position[np.argmin(np.abs(s.position[:, 1])), 2] > 0.39  # over the top

@@ -199,23 +199,57 @@ class Compiler:
         t = max(term.t for term in c.terms)
         return [self._block(item, c.sense, C, c.rhs, t)]
 
-    def keep_out(self, c: m.KeepOut, positions: np.ndarray) -> Block:
-        """Tangent half-spaces n_s . (p_s - center) >= radius at every sample of the window.
+    def keep_out(self, c: m.KeepOut, positions: np.ndarray, offsets: np.ndarray | None = None) -> Block:
+        """Half-spaces n_s . (p_s + o_s) >= radius + max_{y in S} n_s . y at every sample of
+        the window.
 
-        ``positions`` (N, 3) is the current plan of the arm at the control samples; n_s is the
-        unit vector from the center to p_s there. Each half-space lies outside the sphere, so
-        every iterate of the sequential convex steps keeps out of it.
+        ``positions`` (N, 3) is the current plan of the arm at the control samples and
+        ``offsets`` (N, 3) the hand point's offset o_s = R_s o from the tool there (None: the
+        tool point); S is the kept-out segment (a point for a sphere). Whatever the unit
+        normal n_s, the half-space lies outside the sphere or capsule (every point of S is at
+        least radius away from it along n_s), so every iterate of the sequential convex steps
+        keeps out. Outside, n_s is the unit vector from the nearest point y_s of S to the
+        sample x_s = p_s + o_s: the half-space is then the tangent one,
+        n_s . (x_s - y_s) >= radius. Inside, the radial normals of a path crossing the
+        obstacle flip from one side to the other within a few samples, which no motion can
+        follow; each run of samples inside shares one normal instead: the mean of their
+        radial normals (the side the path passes on), or, for a path through the middle,
+        the normal of the crossing closest to up.
         """
         s = self._window_samples(c.window)
-        d = positions[s] - c.center
+        o = np.zeros((s.size, 3)) if offsets is None else offsets[s]
+        xs = positions[s] + o
+        d = xs - c.closest(xs)
         dist = np.linalg.norm(d, axis=1)
         n = np.empty_like(d)
         ok = dist > 1e-9
         n[ok] = d[ok] / dist[ok, None]
-        n[~ok] = np.array([0.0, 0.0, 1.0])  # at the centre any direction is a tangent plane
+        n[~ok] = np.array([0.0, 0.0, 1.0])
+        _share_normals_inside(n, xs, dist < c.radius)
+        ends = np.stack([c.center + c.half, c.center - c.half])  # (2, 3)
         C = per_sample_rows(self._S(c.arm, s, "position"), n)
-        b = c.radius + n @ c.center
+        b = c.radius + np.max(n @ ends.T, axis=1) - np.einsum("ij,ij->i", n, o)
         return self._block(constraint_item(c), "ge", C, b, s * self.tl.dt)
+
+
+def _share_normals_inside(n: np.ndarray, xs: np.ndarray, inside: np.ndarray) -> None:
+    """One normal per run of consecutive samples inside (in place): see
+    :meth:`Compiler.keep_out`."""
+    if not inside.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
+    up = np.array([0.0, 0.0, 1.0])
+    for i0, i1 in zip(edges[::2], edges[1::2]):
+        mean = n[i0:i1].mean(axis=0)
+        norm = float(np.linalg.norm(mean))
+        if norm < 0.2:  # through the middle: across the chord, as near to up as can be
+            chord = xs[i1 - 1] - xs[i0]
+            cn = float(np.linalg.norm(chord))
+            mean = up - (up @ chord) * chord / cn**2 if cn > 1e-9 else up
+            norm = float(np.linalg.norm(mean))
+            if norm < 1e-9:
+                mean, norm = np.array([1.0, 0.0, 0.0]), 1.0
+        n[i0:i1] = mean / norm
 
 
 def _orthonormal_complement(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

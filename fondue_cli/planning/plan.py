@@ -14,7 +14,8 @@ import numpy as np
 
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.planning import orientation as ori
-from fondue_cli.planning.position import GroupPlan, PlanFailed, PlanInfeasible, arm_groups, plan_group
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.planning.position import GroupPlan, PlanFailed, PlanInfeasible, arm_groups, plan_group, timeline
 from fondue_cli.planning.report import (
     ItemReport,
     approach_details,
@@ -101,10 +102,11 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
     """
     t_start = time.perf_counter()
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
+    rotations = _hand_rotations(task, orientations)
     groups: list[GroupPlan] = []
     for arms in arm_groups(task):
         try:
-            groups.append(plan_group(task, arms, form))
+            groups.append(plan_group(task, arms, form, rotations))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:
@@ -133,7 +135,7 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
             arms[name] = ArmPlan(name, knots, samples, u)
             cost += task.control_weight * float(np.sum(u * u))
     arms = {name: arms[name] for name in task.arms}  # the task's order
-    items = _reports(task, groups, arms, orientations)
+    items = _reports(task, groups, arms, orientations, rotations)
     stats = [g.stats for g in groups]
     status = next((s.status for s in stats if s.status != "solved"), "solved")
     solver = SolverReport(
@@ -157,8 +159,19 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
                 orientations, orientation, o_cost)
 
 
+def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"]) -> dict[str, np.ndarray]:
+    """R_s (N, 3, 3) at the control samples of the arms that a keep_out on a hand point
+    needs (the orientation is planned first: it does not depend on the position)."""
+    need = {c.arm for c in task.constraints if isinstance(c, m.KeepOut) and c.on_hand}
+    if not need:
+        return {}
+    tl = timeline(task)
+    return {name: quat.to_matrix(orientations[name].samples(tl)[0]) for name in need}
+
+
 def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
-             orientations: dict[str, "ori.ArmOrientation"]) -> list[ItemReport]:
+             orientations: dict[str, "ori.ArmOrientation"],
+             rotations: dict[str, np.ndarray] | None = None) -> list[ItemReport]:
     by_key: dict[tuple, ItemReport] = {}
     for g in groups:
         for item, e in evaluate_blocks(g.blocks, g.z).items():
@@ -166,7 +179,7 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
             extra = None
             if isinstance(c, m.KeepOut):
                 s = arms[c.arm].samples
-                extra = keep_out_details(c, s.t, s.position, g.keep_out_steps)
+                extra = keep_out_details(c, s.t, s.position, g.keep_out_steps, (rotations or {}).get(c.arm))
             elif isinstance(c, m.Separation):
                 sa, sb = arms[c.arm_a].samples, arms[c.arm_b].samples
                 extra = separation_details(c, sa.t, sa.position, sb.position, g.keep_out_steps)
@@ -225,9 +238,13 @@ def infeasible_diagnostics(task: m.Task, err: PlanInfeasible) -> list[Diagnostic
 def feasibility_diagnostics(task: m.Task) -> list[Diagnostic]:
     """Solve the position QP of every arm group; the diagnostics of those that conflict."""
     out: list[Diagnostic] = []
+    rotations = {}
+    if any(isinstance(c, m.KeepOut) and c.on_hand for c in task.constraints):
+        rotations = _hand_rotations(task, {name: ori.plan_orientation(task, arm, "sqp")
+                                           for name, arm in task.arms.items()})
     for arms in arm_groups(task):
         try:
-            plan_group(task, arms)
+            plan_group(task, arms, rotations=rotations)
         except PlanInfeasible as err:
             out += infeasible_diagnostics(task, err)
         except PlanFailed as err:

@@ -126,8 +126,14 @@ def arm_groups(task: m.Task) -> list[list[str]]:
     return list(groups.values())
 
 
-def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan:
-    """Solve the position QP of one arm group (with keep_out by sequential convex steps)."""
+def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
+               rotations: dict[str, np.ndarray] | None = None) -> GroupPlan:
+    """Solve the position QP of one arm group (with keep_out by sequential convex steps).
+
+    ``rotations``: per arm the planned orientation R_s (N, 3, 3) at the control samples,
+    needed by a ``keep_out`` on a point of the hand (x_s = p_s + R_s o: affine in p_s once
+    the orientation is planned, so the same tangent planes apply).
+    """
     if form not in FORMS:
         raise ValueError(f"unknown QP form {form!r}")
     tl = timeline(task)
@@ -161,7 +167,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan
         while True:
             t0 = time.perf_counter()
             x, u = L.split(z)
-            ko = _linearised(comp, tl, keep_outs, x, u, arms)
+            ko = _linearised(comp, tl, keep_outs, x, u, arms, rotations)
             build = time.perf_counter() - t0
             if steps >= KEEP_OUT_MAX_STEPS:
                 break
@@ -176,13 +182,13 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse") -> GroupPlan
             if change < KEEP_OUT_TOLERANCE:
                 break
         x, u = L.split(z)
-        blocks = fixed + _linearised(comp, tl, keep_outs, x, u, arms)
+        blocks = fixed + _linearised(comp, tl, keep_outs, x, u, arms, rotations)
     x, u = L.split(z)
     return GroupPlan(arms, tl, L, x.copy(), u.copy(), z, blocks, stats, steps, history)
 
 
 def _linearised(comp: Compiler, tl: Timeline, cs: list, x: np.ndarray, u: np.ndarray,
-                arms: list[str]) -> list[Block]:
+                arms: list[str], rotations: dict[str, np.ndarray] | None = None) -> list[Block]:
     """The non-convex constraints' tangent half-spaces at the current plan (x, u)."""
     positions = {}
 
@@ -195,7 +201,12 @@ def _linearised(comp: Compiler, tl: Timeline, cs: list, x: np.ndarray, u: np.nda
     out = []
     for c in cs:
         if isinstance(c, m.KeepOut):
-            out.append(comp.keep_out(c, p(c.arm)))
+            offsets = None
+            if c.on_hand:
+                if rotations is None or c.arm not in rotations:
+                    raise ValueError(f"{c.describe()} is on a hand point: plan_group needs the rotations")
+                offsets = rotations[c.arm] @ c.point
+            out.append(comp.keep_out(c, p(c.arm), offsets))
         else:
             out.append(separation_rows(comp, c, p(c.arm_a), p(c.arm_b)))
     return out

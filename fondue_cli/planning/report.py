@@ -102,10 +102,15 @@ def item_report(item: Item, e: dict, task: m.Task, extra: dict | None = None) ->
     )
 
 
-def keep_out_details(c: m.KeepOut, t: np.ndarray, positions: np.ndarray, steps: int) -> dict:
-    """True distance to the sphere's centre over the window's samples."""
+def keep_out_details(c: m.KeepOut, t: np.ndarray, positions: np.ndarray, steps: int,
+                     rotations: np.ndarray | None = None) -> dict:
+    """True distance of the constrained point (the tool, or the hand point p + R o with the
+    sample rotations R) to the sphere's centre (the capsule's segment) over the window."""
     sel = (t >= c.window.t0 - 1e-12) & (t <= c.window.t1 + 1e-12)
-    d = np.linalg.norm(positions[sel] - c.center, axis=1)
+    x = positions[sel]
+    if c.on_hand and rotations is not None:
+        x = x + rotations[sel] @ c.point
+    d = c.distance(x)
     i = int(np.argmin(d))
     return {
         "residual": max(0.0, c.radius - float(d[i])),

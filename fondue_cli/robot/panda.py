@@ -33,6 +33,14 @@ JOINT_NAMES: tuple[str, ...] = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINT_NAMES: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
 #: The tool frame: between the fingertips, 0.1034 m beyond ``panda_hand`` along its z axis.
 TOOL_FRAME = "panda_hand_tcp"
+#: Named points fixed to the hand, in the tool frame (m), for constraints on the hand
+#: (``keep_out``'s ``point:``): the tool point, the flange (``panda_link8``, where the hand
+#: is mounted) and the wrist (``panda_link7``'s origin, the centre of the last joint).
+HAND_POINTS: dict[str, tuple[float, float, float]] = {
+    "tool": (0.0, 0.0, 0.0),
+    "flange": (0.0, 0.0, -0.1034),
+    "wrist": (0.0, 0.0, -0.2104),
+}
 #: The arm base frame (the frame placed in the world by a base placement).
 BASE_FRAME = "panda_link0"
 #: Number of arm joints.

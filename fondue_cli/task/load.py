@@ -17,6 +17,7 @@ import numpy as np
 
 from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq, parse_yaml
@@ -43,7 +44,7 @@ CONSTRAINT_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "halfspace": (("normal", "offset"), WINDOW_KEYS),
     "box": ((), WINDOW_KEYS + ("position_min", "position_max", "speed_max")),
     "meet": ((), TIME_KEYS + ("offset", "velocity")),
-    "keep_out": (("center", "radius"), WINDOW_KEYS + ("relative_to",)),
+    "keep_out": ((), WINDOW_KEYS + ("center", "radius", "relative_to", "around", "clearance", "point")),
     "separation": (("distance",), WINDOW_KEYS),
     "orientation_via": (("orientation",), TIME_KEYS),
     "linear": (("terms", "sense", "rhs"), ()),
@@ -719,16 +720,87 @@ class _TaskBuilder:
         return m.Meet(**base, arm_a=names[0], arm_b=names[1], k=k, t=tk, offset=off, match_velocity=match)
 
     def _c_keep_out(self, cm: YMap, what, arm, base, arms, system):
+        """A sphere (``center``, ``radius``, optionally ``relative_to`` an object) or the
+        space ``around`` an object's shape with a ``clearance``; kept by the tool point or by
+        a ``point`` of the hand (a name of :data:`~fondue_cli.robot.panda.HAND_POINTS` or
+        [x, y, z] m in the tool frame)."""
         r = self.r
+        win = self._window(cm, what)
+        point = self._hand_point(cm, what)
+        half = np.zeros(3)
+        if "around" in cm:
+            for key in ("center", "radius", "relative_to"):
+                if key in cm:
+                    r.error(f"{what}: `{key}` does not go with `around` (the object's shape gives "
+                            "the space kept out of)", cm.get(key),
+                            "remove it, or drop `around` and give `center` and `radius`")
+                    return None
+            clearance = r.number(cm.get("clearance"), f"{what}.clearance", nonnegative=True,
+                                 unit="m") if "clearance" in cm else 0.0
+            around = self._around(cm.get("around"), what)
+            if around is None or clearance is None or win is None or point is None or arm is None:
+                return None
+            c, half, rad = around
+            return m.KeepOut(**base, arm=arm, center=c, radius=rad + clearance, window=win, half=half,
+                             point=point, around=r.string(cm.get("around"), what))
+        missing = [k for k in ("center", "radius") if k not in cm]
+        if missing:
+            r.error(f"{what} needs {' and '.join(f'`{k}`' for k in missing)}", cm,
+                    "give `center: [x, y, z]` and `radius:` (m), or `around: OBJECT` with a "
+                    "`clearance:`")
+            return None
+        if "clearance" in cm:
+            r.error(f"{what}: `clearance` goes with `around`", cm.get("clearance"),
+                    "add it to `radius`, or keep out `around: OBJECT`")
+            return None
         c = r.vector(cm.get("center"), f"{what}.center", unit="m")
         rad = r.number(cm.get("radius"), f"{what}.radius", positive=True, unit="m")
-        win = self._window(cm, what)
         rel = self._relative(cm, what)
-        if c is None or rad is None or win is None or rel is False or arm is None:
+        if c is None or rad is None or win is None or rel is False or arm is None or point is None:
             return None
         if rel is not None:
             c = rel.position + quat.to_matrix(rel.orientation) @ c
-        return m.KeepOut(**base, arm=arm, center=c, radius=rad, window=win)
+        return m.KeepOut(**base, arm=arm, center=c, radius=rad, window=win, point=point)
+
+    def _hand_point(self, cm: YMap, what: str) -> np.ndarray | None:
+        """``point:``: a named hand point or [x, y, z] in the tool frame (default: the tool)."""
+        node = cm.get("point")
+        if node is None:
+            return np.zeros(3)
+        if isinstance(node, YScalar) and isinstance(node.value, str):
+            name = self.r.string(node, f"{what}.point", tuple(panda.HAND_POINTS))
+            return None if name is None else np.array(panda.HAND_POINTS[name], float)
+        return self.r.vector(node, f"{what}.point", unit="m")
+
+    def _around(self, node: YNode | None, what: str) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The segment and radius that cover an object's shape: a sphere is itself, a
+        cylinder the capsule on its axis with its radius (ends: the faces' centres), a box
+        the capsule on its longest axis with the half-diagonal of the other two."""
+        name = self.r.string(node, f"{what}.around")
+        if name is None:
+            return None
+        obj = self.objects.get(name)
+        if obj is None:
+            known = ", ".join(self.objects) or "none are defined (add an `objects:` section)"
+            close = difflib.get_close_matches(name, list(self.objects), n=1)
+            self.r.error(f"{what} keeps out around the unknown object '{name}'", node,
+                         f"did you mean '{close[0]}'?" if close else f"known objects: {known}")
+            return None
+        s = obj.shape
+        if not s:
+            self.r.error(f"{what}: object '{name}' has no shape to keep out of", node,
+                         "give the object a `shape:`, or keep out a sphere (`center`, `radius`)")
+            return None
+        R = quat.to_matrix(obj.orientation)
+        kind = s["type"]
+        if kind == "sphere":
+            return obj.position.copy(), np.zeros(3), float(s["radius"])
+        if kind == "cylinder":
+            return obj.position.copy(), R[:, 2] * (0.5 * float(s["height"])), float(s["radius"])
+        size = np.asarray(s["size"], float)
+        i = int(np.argmax(size))
+        rest = np.delete(size, i)
+        return obj.position.copy(), R[:, i] * (0.5 * size[i]), 0.5 * float(np.hypot(*rest))
 
     def _two_arms(self, cm: YMap, what: str) -> list[str] | None:
         r = self.r
@@ -828,12 +900,19 @@ class _TaskBuilder:
             for label, k, pose in (("start", 0, arm.planned_start), ("goal", self.K - 1, arm.goal)):
                 if not c.window.k0 <= k <= c.window.k1:
                     continue
-                d = float(np.linalg.norm(pose.position - c.center))
+                x = pose.position
+                if c.on_hand:
+                    qo = pose.orientation if pose.orientation is not None else arm.planned_start.orientation
+                    x = x + quat.to_matrix(qo) @ c.point
+                d = float(c.distance(x))
                 if d < c.radius:
                     what = "start" + (" (home)" if pose.kind == "home" else "") if label == "start" else "goal"
+                    whose = "" if not c.on_hand else " (its hand point " + _vec(c.point) + ")"
+                    where = (f"around '{c.around}' ({d:.3f} m from it, {c.radius:g} m kept)" if c.around
+                             else f"sphere ({d:.3f} m from its centre, radius {c.radius:g} m)")
                     self.r.error(
-                        f"{c.describe()}: the {what} of arm '{arm.name}' is inside the keep-out "
-                        f"sphere ({d:.3f} m from its centre, radius {c.radius:g} m)", c.mark,
+                        f"{c.describe()}: the {what} of arm '{arm.name}'{whose} is inside the keep-out "
+                        f"{where}", c.mark,
                         "move the sphere or the pose, or start the window later / end it earlier")
 
     # -- tracking --------------------------------------------------------------------------
@@ -912,3 +991,7 @@ def read_orientation(reader: Reader, node: YNode, what: str) -> np.ndarray | Non
 def read_shape(reader: Reader, node: YNode, name: str) -> dict | None:
     """A shape mapping ({sphere|box|cylinder: {...}}) -> dict (or None, recorded)."""
     return _TaskBuilder(reader, "", "")._shape(node, name)
+
+
+def _vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:g}" for x in v) + "]"

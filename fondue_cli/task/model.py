@@ -181,13 +181,39 @@ class Meet(Constraint):
 
 @dataclass(frozen=True)
 class KeepOut(Constraint):
-    """||position - center|| >= radius over the window (non-convex: sequential convex steps)."""
+    """dist(x, S) >= radius over the window (non-convex: sequential convex steps).
+
+    S is the segment ``center ± half`` (a point, i.e. a sphere, when ``half`` = 0; a
+    capsule around a cylinder's axis for ``around:``) and x the hand point
+    ``position + R point`` (``point`` in the tool frame; 0: the tool point itself), R the
+    planned orientation at that sample.
+    """
 
     arm: str = ""
     center: np.ndarray = field(default_factory=lambda: np.zeros(3))
     radius: float = 0.0
     window: Window | None = None
+    half: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    around: str | None = None  # the object it was built around, for reports
     type = "keep_out"
+
+    @property
+    def on_hand(self) -> bool:
+        """Whether the constrained point is off the tool point (it then needs R)."""
+        return bool(np.any(self.point != 0.0))
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        """dist(x, S) for points x (..., 3)."""
+        return np.linalg.norm(x - self.closest(x), axis=-1)
+
+    def closest(self, x: np.ndarray) -> np.ndarray:
+        """The points of S nearest to x (..., 3)."""
+        hh = float(self.half @ self.half)
+        if hh == 0.0:
+            return np.broadcast_to(self.center, np.shape(x))
+        s = np.clip(((x - self.center) @ self.half) / hh, -1.0, 1.0)
+        return self.center + s[..., None] * self.half
 
     @property
     def arms(self) -> tuple[str, ...]:
