@@ -28,6 +28,7 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 import pybullet as pb
 
 from fondue_cli.errors import FondueError
@@ -44,6 +45,7 @@ ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [10, 11]
 TCP_LINK = 9
 FINGER = panda.FINGER_MAX
+_rnea = pin.rnea
 
 
 @dataclass(frozen=True)
@@ -267,15 +269,13 @@ class SimBackend:
                 _time.sleep(ahead)
 
     def _servo(self, a: _Arm) -> None:
-        """The joint velocity interface: τ = M (q̇_cmd − q̇)/dt + h on the true model."""
+        """The joint velocity interface: τ = M (q̇_cmd − q̇)/dt + h on the true model, i.e.
+        the inverse dynamics ``τ = RNEA(q, q̇, (q̇_cmd − q̇)/dt)`` (one Pinocchio pass)."""
         self._joint_states(a)
-        m = a.model
-        m.update(a.q, a.dq)
         acc = a.acc
         np.subtract(a.dq_cmd, a.dq, out=acc)
         acc *= 1.0 / self.dt
-        np.matmul(m.mass_matrix(), acc, out=a.tau)
-        a.tau += m.nonlinear_effects()
+        np.copyto(a.tau, _rnea(a.model.model, a.model.data, a.q, a.dq, acc))
         np.minimum(a.tau, a.tau_max, out=a.tau)
         np.maximum(a.tau, a.neg_tau_max, out=a.tau)
 

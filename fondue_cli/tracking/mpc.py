@@ -38,6 +38,8 @@ the weight of ``osc``: the weakest axis has the task's bandwidth, the others are
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg.lapack import dsyev as _syev
 
@@ -84,22 +86,30 @@ class HorizonGains:
         self.table = np.ascontiguousarray(K[:, 0, :])
         self.n = n
         self.lam = lam
+        # the same table as Python floats: three look-ups per cycle cost less in plain
+        # Python than in numpy's dispatch (13 µs → 3 µs measured)
+        self._rows = [tuple(row) for row in self.table.tolist()]
+        self._inv_step = 1.0 / self.step
+        self._x_max = self.n - 1.000001
 
     def gains(self, lam: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out (3, 2)`` (with an integral state (3, 3)) = K₀ at the three λ (linear in
         ln λ, clamped to the table)."""
-        x = np.log(lam)
-        x -= self.lo
-        x *= 1.0 / self.step
-        np.maximum(x, 0.0, out=x)
-        np.minimum(x, self.n - 1.000001, out=x)
-        i = x.astype(np.intp)
-        f = (x - i)[:, None]
-        t = self.table
-        lo = t[i]
-        np.multiply(t[i + 1] - lo, f, out=out)
-        out += lo
+        out[:] = self.gains_list(lam.tolist())
         return out
+
+    def gains_list(self, lam: list[float]) -> list[list[float]]:
+        """:meth:`gains` on and to Python lists (the control cycle's form)."""
+        rows, lo, inv, x_max = self._rows, self.lo, self._inv_step, self._x_max
+        K = []
+        for lam_j in lam:
+            x = (math.log(lam_j) - lo) * inv if lam_j > 0.0 else 0.0
+            x = 0.0 if x < 0.0 else x_max if x > x_max else x
+            i = int(x)
+            f = x - i
+            a, b = rows[i], rows[i + 1]
+            K.append([aa + f * (bb - aa) for aa, bb in zip(a, b)])
+        return K
 
 
 class MPCTracker(OSCTracker):
@@ -117,11 +127,7 @@ class MPCTracker(OSCTracker):
         self.terminal = terminal
         self.gains = HorizonGains(self.dt, self.disc.semi_implicit, self.horizon, lam_nominal, terminal,
                                   integral=self.integral)
-        self._K = np.zeros((3, 3 if self.integral > 0 else 2))
-        self._C = np.zeros_like(self._K)
-        self._VC = np.zeros_like(self._K)
         self._S = np.zeros((3, 3))
-        self._rot = np.zeros(3)
         self.lam = np.ones(3)
 
     def _axis_inertias(self, q: np.ndarray) -> np.ndarray:
@@ -138,18 +144,28 @@ class MPCTracker(OSCTracker):
         XT = self.resolver.X[:, :3]
         np.matmul(XT.T, XT, out=self._S)
         s, V, _ = _syev(self._S)
-        np.maximum(s, 1e-300, out=s)
-        np.divide(self.r, s, out=self.lam)
-        K = self.gains.gains(self.lam, self._K)
-        C = self._C  # columns [μ₀ − x₀; s] of the position rows, then in V's axes
-        C[:, 0] = e[:3]
-        C[:, 1] = ev[:3]
+        # the rest on 3 axes in plain Python floats (numpy's per-call cost exceeds 3×3 work):
+        # λⱼ = r / sⱼ, K₀(λⱼ) from the table, then v = Σⱼ Vⱼ (K₀(λⱼ) · [Vⱼᵀe, Vⱼᵀev, Vⱼᵀs])
+        r = self.r
+        lam = [r / sj if sj > 1e-300 else r * 1e300 for sj in s.tolist()]
+        K = self.gains.gains_list(lam)
+        Vl = V.tolist()
+        ex, ey, ez = e[:3].tolist()
+        vx, vy, vz = ev[:3].tolist()
         if self.ki:
-            C[:, 2] = self.s[:3]
-        np.matmul(V.T, C, out=self._VC)
-        self._VC *= K
-        np.sum(self._VC, axis=1, out=self._rot)
-        np.matmul(V, self._rot, out=out[:3])
+            sx, sy, sz = self.s[:3].tolist()
+        ox = oy = oz = 0.0
+        for j in range(3):
+            a, b, c = Vl[0][j], Vl[1][j], Vl[2][j]
+            Kj = K[j]
+            w = Kj[0] * (a * ex + b * ey + c * ez) + Kj[1] * (a * vx + b * vy + c * vz)
+            if self.ki:
+                w += Kj[2] * (a * sx + b * sy + c * sz)
+            ox += a * w
+            oy += b * w
+            oz += c * w
+        self.lam[:] = lam
+        out[0], out[1], out[2] = ox, oy, oz
         np.multiply(e[3:], self.kp, out=out[3:])
         out[3:] += self.kv * ev[3:]
         if self.ki:
