@@ -55,3 +55,17 @@ def test_bad_options_are_user_errors(run_cli, tmp_path):
     assert r.code != 0 and "Traceback" not in r.err
     r = run_cli("run", str(TASKS / "reach.yaml"), "--model-error", "2")
     assert r.code == 2
+
+
+def test_no_pybullet_banner_whatever_imports_it_first():
+    """PyBullet prints its build time on stdout at its first import; fondue's output (and
+    a JSON report on stdout) must not start with it, whichever module imports it first."""
+    import subprocess
+    import sys
+
+    for module in ("fondue_cli.recipe.world", "fondue_cli.recipe.sweep", "fondue_cli.backends.sim",
+                   "fondue_cli.backends.fci.bridge"):
+        code = f"import {module}; import fondue_cli.recipe.world; import fondue_cli.backends.sim"
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        assert "pybullet build time" not in res.stdout + res.stderr, module
