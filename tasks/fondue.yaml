@@ -27,6 +27,9 @@ steps:
       constraints:
         - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}   # from the side
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.03}           # above the table
+        - {type: orientation_via, arm: right, at: 0.7, orientation: {rpy_deg: [0, 90, -40]}}  # turned before
+        - {type: keep_out, arm: right, around: caquelon, clearance: 0.08, point: wrist}   # the wrist passes
+        - {type: keep_out, arm: right, around: caquelon, clearance: 0.06, point: flange}  # the pot wide
     on_failure: {retry: 1}
   - name: grasp the bottle
     gripper: {arm: right, grasp: wine_bottle.grasp}
@@ -134,6 +137,8 @@ steps:
         - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.08}
         - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}
         - {type: separation, arms: [left, right], distance: 0.25}   # the hands never close
+        - {type: keep_out, arm: right, around: wine_bottle, clearance: 0.04, during: [0, 0.6]}   # the fingers
+        - {type: keep_out, arm: right, around: wine_bottle, clearance: 0.04, during: [0, 0.6], point: flange}  # and hand pass the bottle
   - name: hold the pot
     gripper: {arm: left, grasp: caquelon.handle}
   - name: take the spatula

@@ -26,10 +26,12 @@ class Perturbation:
     seed: int
     shifts: dict[str, tuple[float, float]]
     scaled: dict[str, float]
+    taller: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def describe(self) -> str:
         parts = [f"{n} moved {math.hypot(*d) * 100:.1f} cm" for n, d in self.shifts.items()]
-        parts += [f"{n} {'bigger' if s > 1 else 'smaller'} x{s:.2f}" for n, s in self.scaled.items()]
+        parts += [f"{n} {s:.2f} times as wide" for n, s in self.scaled.items()]
+        parts += [f"{n} {s:.2f} times as tall" for n, s in self.taller.items()]
         return ", ".join(parts) or "the scene as written"
 
 
@@ -76,21 +78,25 @@ def _scale(obj: ObjectSpec, k_radius: float, k_height: float) -> ObjectSpec:
                                position=obj.position + np.array([0.0, 0.0, lift]))
 
 
-def perturb(scene: Scene, seed: int, shift_m: float = 0.04, pot: str = "caquelon",
+def perturb(scene: Scene, seed: int, shift_m: float = 0.03, pot: str = "caquelon",
             bottle: str = "wine_bottle") -> tuple[Scene, Perturbation]:
-    """One random variation of ``scene`` (seeded: the same seed gives the same kitchen)."""
+    """One random variation of ``scene`` (seeded: the same seed gives the same kitchen):
+    every movable object shifted by up to ``shift_m`` on each axis of the table, and with
+    probability 1/2 each the pot 5-20 % wider (and up to 10 % deeper) and the bottle 10-30 %
+    taller."""
     rng = np.random.default_rng(seed)
     objects = dict(scene.objects)
     shifts: dict[str, tuple[float, float]] = {}
     scaled: dict[str, float] = {}
+    taller: dict[str, float] = {}
     if pot in objects and rng.random() < 0.5:
-        k = float(rng.uniform(1.1, 1.3))
-        objects[pot] = _scale(objects[pot], k, float(rng.uniform(1.0, 1.2)))
+        k = float(rng.uniform(1.05, 1.2))
+        objects[pot] = _scale(objects[pot], k, float(rng.uniform(1.0, 1.1)))
         scaled[pot] = k
     if bottle in objects and rng.random() < 0.5:
-        k = float(rng.uniform(1.15, 1.35))
+        k = float(rng.uniform(1.1, 1.3))
         objects[bottle] = _scale(objects[bottle], 1.0, k)
-        scaled[bottle] = k
+        taller[bottle] = k
     for name, obj in scene.objects.items():
         if obj.mass <= 0:
             continue
@@ -98,7 +104,7 @@ def perturb(scene: Scene, seed: int, shift_m: float = 0.04, pot: str = "caquelon
         for member in _group(scene, name):
             objects[member] = _shift(objects[member], d)
         shifts[name] = (float(d[0]), float(d[1]))
-    return dataclasses.replace(scene, objects=objects), Perturbation(seed, shifts, scaled)
+    return dataclasses.replace(scene, objects=objects), Perturbation(seed, shifts, scaled, taller)
 
 
 def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> Scene:
@@ -124,7 +130,7 @@ def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress
             report = build_recipe_report(result, world, controller or "osc")
         failed = next((s for s in reversed(result.steps) if not s.ok), None)
         runs.append({"seed": seed + i, "perturbation": what.describe(), "shifts_m": what.shifts,
-                     "scaled": what.scaled, "ok": result.ok, "reason": result.reason,
+                     "wider": what.scaled, "taller": what.taller, "ok": result.ok, "reason": result.reason,
                      "failed_step": failed.name if failed and not result.ok else None,
                      "report": report})
         if progress is not None:

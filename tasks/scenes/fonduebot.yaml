@@ -42,10 +42,10 @@ objects:
       mouth: {position: [0.0, 0.0, 0.03]}   # the open top
     contents: {cheese_g: 200 * persons}
   spatula_support:
-    position: [0.60, -0.45, 0.05]
+    position: [0.60, -0.51, 0.05]
     shape: {box: {size: [0.05, 0.05, 0.10]}}
   spatula:                                    # upright on its raised support
-    position: [0.60, -0.45, 0.20]
+    position: [0.60, -0.51, 0.20]
     shape: {box: {size: [0.015, 0.03, 0.20]}}
     mass: 0.06
     frames:
@@ -55,6 +55,6 @@ objects:
     position: [0.60, 0.30, 0.09]
   bottle_place: {position: [0.58, -0.33, 0.09]}   # where things are put back
   cheese_place: {position: [0.45, 0.32, 0.03]}
-  spatula_place: {position: [0.60, -0.45, 0.20]}
+  spatula_place: {position: [0.60, -0.51, 0.20]}
 sensors:
   pot_temperature: {model: caquelon, burner: burner}
