@@ -87,7 +87,7 @@ class HorizonGains:
         self.n = n
         self.lam = lam
         # the same table as Python floats: three look-ups per cycle cost less in plain
-        # Python than in numpy's dispatch (13 µs → 3 µs measured)
+        # Python than in numpy's dispatch (13 µs → 5 µs measured)
         self._rows = [tuple(row) for row in self.table.tolist()]
         self._inv_step = 1.0 / self.step
         self._x_max = self.n - 1.000001
