@@ -21,6 +21,23 @@ class CliResult:
     err: str
 
 
+def need_pylibfranka() -> None:
+    """Skip the calling test without pylibfranka (the `franka` extra); fail instead in CI,
+    which must install it."""
+    try:
+        import pylibfranka  # noqa: F401
+    except ImportError as err:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
+        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
+
+
+@pytest.fixture
+def pylibfranka():
+    """:func:`need_pylibfranka` as a fixture (``pytest.mark.usefixtures("pylibfranka")``)."""
+    need_pylibfranka()
+
+
 @pytest.fixture
 def run_cli(capsys):
     """Run `fondue ARGS...` through the real entry point; returns exit code, stdout, stderr."""

@@ -18,16 +18,8 @@ import threading
 import numpy as np
 import pytest
 
+from conftest import need_pylibfranka
 from fondue_cli.backends.fci import protocol as P
-
-
-def _need_pylibfranka():
-    try:
-        import pylibfranka  # noqa: F401
-    except ImportError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
-        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
 
 
 def test_struct_sizes_are_libfranka_0_21s():
@@ -128,7 +120,7 @@ class _Recording:
 @pytest.fixture(scope="module")
 def session():
     """One client session against the emulator's server (in a thread here)."""
-    _need_pylibfranka()
+    need_pylibfranka()
     from fondue_cli.backends.fci.bridge import World, default_layout
     from fondue_cli.backends.fci.server import FCIServer
 

@@ -4,7 +4,6 @@ with the tracking accuracy of the PyBullet backend."""
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
@@ -15,14 +14,7 @@ EXAMPLES = ["reach", "insert-peg", "two-arms-meet", "via-table", "vase", "speed-
             "linear-general", "orientation-point-down", "bottle-tilt", "turn-180"]
 
 
-@pytest.fixture(autouse=True)
-def _need_pylibfranka():
-    try:
-        import pylibfranka  # noqa: F401
-    except ImportError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
-        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
+pytestmark = pytest.mark.usefixtures("pylibfranka")
 
 
 def test_connect_and_read():

@@ -3,26 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
-from conftest import TASKS
+from conftest import TASKS, need_pylibfranka
 
 REACH = str(TASKS / "reach.yaml")
 
 
-def _need_pylibfranka():
-    try:
-        import pylibfranka  # noqa: F401
-    except ImportError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
-        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
-
-
 def test_check_reports_a_healthy_robot(run_cli, tmp_path):
-    _need_pylibfranka()
+    need_pylibfranka()
     from fondue_cli.backends.fci.testing import Emulator
 
     js, md = tmp_path / "check.json", tmp_path / "check.md"
@@ -51,7 +41,7 @@ def test_check_reports_a_healthy_robot(run_cli, tmp_path):
 
 
 def test_check_without_a_robot_says_what_to_check(run_cli):
-    _need_pylibfranka()
+    need_pylibfranka()
     from fondue_cli.backends.fci.testing import free_loopback
 
     res = run_cli("check", "--robot", free_loopback(1)[0], "--no-motion")
@@ -70,7 +60,7 @@ def test_run_franka_needs_an_address_per_arm(run_cli):
 
 
 def test_run_franka_against_nothing_is_a_clear_error(run_cli):
-    _need_pylibfranka()
+    need_pylibfranka()
     from fondue_cli.backends.fci.testing import free_loopback
 
     address = free_loopback(1)[0]
@@ -82,7 +72,7 @@ def test_run_franka_against_nothing_is_a_clear_error(run_cli):
 def test_real_time_scheduling_is_enforced_when_asked(run_cli):
     """auto enforces it off loopback (a real robot) and ignores it for the emulator; enforced on
     a kernel without real-time capabilities, libfranka refuses and the message says what to do."""
-    _need_pylibfranka()
+    need_pylibfranka()
     from pathlib import Path
 
     from fondue_cli.backends.fci.testing import Emulator

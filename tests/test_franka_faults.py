@@ -4,7 +4,6 @@ naming the robot and its own reason, never a traceback or a hang, and leaves a r
 from __future__ import annotations
 
 import json
-import os
 import time
 
 import pytest
@@ -14,14 +13,7 @@ from conftest import TASKS
 REACH = str(TASKS / "reach.yaml")
 
 
-@pytest.fixture(autouse=True)
-def _need_pylibfranka():
-    try:
-        import pylibfranka  # noqa: F401
-    except ImportError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI must install the franka extra (pylibfranka): {err}")
-        pytest.skip("pylibfranka is not installed (pip install -e '.[franka]')")
+pytestmark = pytest.mark.usefixtures("pylibfranka")
 
 
 def _run(run_cli, tmp_path, emu, *extra, name="run"):
