@@ -101,6 +101,13 @@ def project_horizon(ref: Reference, k: int, x: np.ndarray, horizon: int, order: 
     integrator). Used before the run (:class:`OrientationPreview`) and by the tests.
     """
     idx = np.minimum(np.arange(k, k + horizon + 1), ref.n + ref.pad - 1)
+    return _in_chart(ref, idx, x, order)
+
+
+def _in_chart(ref: Reference, idx: np.ndarray, x: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """(μ, u) of the reference samples ``idx`` (…, H+1) in the chart of ``x`` (broadcast to
+    them): see :func:`project_horizon`, which this is for one sample and
+    :class:`OrientationPreview` for blocks of samples."""
     y = ref.quat[idx]
     xb = np.broadcast_to(x, y.shape)
     phi = rotation_vector(qmul(y, qconj(xb)))
@@ -142,15 +149,7 @@ class OrientationPreview:
         for k0 in range(0, total, block):
             ks = np.arange(k0, min(total, k0 + block))
             idx = np.minimum(ks[:, None] + np.arange(self.horizon + 1)[None, :], last)
-            y = ref.quat[idx]  # (b, H+1, 4)
-            x = np.broadcast_to(ref.quat[ks][:, None, :], y.shape)
-            phi = rotation_vector(qmul(y, qconj(x)))
-            if order == 2:
-                mu = np.concatenate([phi, chart_transport(x, y, ref.w_ref[idx])], axis=-1)
-                u = chart_transport(x, y, ref.dw_ff[idx])
-            else:
-                mu = phi
-                u = chart_transport(x, y, ref.w[idx] + 0.5 * ref.dt * ref.dw[idx])
+            mu, u = _in_chart(ref, idx, ref.quat[ks][:, None, :], order)  # idx (b, H+1)
             c = defects(system, mu, u)  # (b, H, order, 3)
             f[ks] = np.einsum("ja,bjac->bc", self.ell, c)
         f.flags.writeable = False
