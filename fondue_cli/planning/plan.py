@@ -233,20 +233,3 @@ def infeasible_diagnostics(task: m.Task, err: PlanInfeasible) -> list[Diagnostic
     for item in err.conflict:
         out.append(Diagnostic(f"conflicts: {item.label}", item.mark, None, task.file))
     return out
-
-
-def feasibility_diagnostics(task: m.Task) -> list[Diagnostic]:
-    """Solve the position QP of every arm group; the diagnostics of those that conflict."""
-    out: list[Diagnostic] = []
-    rotations = {}
-    if any(isinstance(c, m.KeepOut) and c.on_hand for c in task.constraints):
-        rotations = _hand_rotations(task, {name: ori.plan_orientation(task, arm, "sqp")
-                                           for name, arm in task.arms.items()})
-    for arms in arm_groups(task):
-        try:
-            plan_group(task, arms, rotations=rotations)
-        except PlanInfeasible as err:
-            out += infeasible_diagnostics(task, err)
-        except PlanFailed as err:
-            out.append(Diagnostic(f"the QP solver stopped with status '{err.status}'", None, None, task.file))
-    return out
