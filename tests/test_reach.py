@@ -6,7 +6,6 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import time
 
 import numpy as np
 import pinocchio as pin
@@ -99,16 +98,33 @@ def test_the_sphere_is_sharp(model):
 
 
 @pytest.mark.parametrize("with_rotation", [False, True])
-def test_random_reachable_poses_are_found(model, with_rotation):
+def test_random_reachable_poses_are_found(model, with_rotation, monkeypatch):
     rng = np.random.default_rng(11 + with_rotation)
-    times = []
+    solves = []  # IK runs per pose (one seed each): the work, whatever the machine's speed
+    counted = _counting(monkeypatch)
     for q in rng.uniform(panda.Q_MIN, panda.Q_MAX, (30, 7)):
         p, R = model.tool_pose(q)
-        t0 = time.perf_counter()
+        counted[0] = 0
         reach = check_pose(model, p, R if with_rotation else None)
-        times.append(time.perf_counter() - t0)
+        solves.append(counted[0])
         assert_reaches(model, reach, p, R if with_rotation else None)
-    assert np.median(times) < 0.020  # s, a typical pose
+    assert np.median(solves) == 1  # a typical pose: the first seed converges
+    assert np.mean(solves) <= 3
+
+
+def _counting(monkeypatch) -> list[int]:
+    """Count the calls of the reach check's IK (``[n]``, reset by the caller)."""
+    from fondue_cli.robot import reach as reach_module
+
+    calls = [0]
+    solve = reach_module.solve_ik
+
+    def counted(*args, **kw):
+        calls[0] += 1
+        return solve(*args, **kw)
+
+    monkeypatch.setattr(reach_module, "solve_ik", counted)
+    return calls
 
 
 def test_base_placement_is_applied(model):

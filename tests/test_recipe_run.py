@@ -73,8 +73,12 @@ def test_the_report_follows_the_run_report_spec(fondue):
         assert key in report
     assert all({"name", "ok", "duration_s", "reason"} <= set(s) for s in report["steps"])
     json.dumps(report)  # JSON-able
-    # the waits were fast-forwarded: minutes of heating in far fewer seconds of wall time
-    assert report["duration_s"] > 180.0 and report["wall_s"] < report["duration_s"] / 3
+    # the waits were fast-forwarded: minutes of heating, most of them without physics steps
+    # (counted by the world, so the claim does not depend on the machine's speed)
+    assert report["duration_s"] > 180.0
+    assert report["physics_s"] + report["fast_forwarded_s"] == pytest.approx(report["duration_s"], abs=1e-6)
+    assert report["fast_forwarded_s"] > 2.0 * report["physics_s"]
+    assert report["physics_s"] >= report["tracked_motion_s"]  # every tracked cycle was simulated
 
 
 def test_a_missed_grasp_stops_safely(recipe):

@@ -127,12 +127,12 @@ def test_the_burner_heats_only_the_pot_standing_on_it(world):
 
 
 def test_a_long_wait_is_fast_forwarded(world):
-    import time
-
-    t0, w0 = world.time, time.perf_counter()
+    t0, steps, skipped = world.time, world.physics_steps, world.fast_forwarded_s
     world.fast_forward(600.0)
     assert world.time - t0 == pytest.approx(600.0)
-    assert time.perf_counter() - w0 < 1.0  # ten simulated minutes, not ten minutes
+    # ten simulated minutes without one physics step (they would be 600,000 at 1 kHz)
+    assert world.physics_steps == steps
+    assert world.fast_forwarded_s - skipped == pytest.approx(600.0)
 
 
 def test_a_snapshot_restores_the_world(world):

@@ -78,6 +78,8 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "steps": [{"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
                    "reason": s.reason, "attempts": s.attempts} for s in result.steps],
         "tracked_motion_s": tracked,
+        "physics_s": world.physics_steps * world.dt,
+        "fast_forwarded_s": world.fast_forwarded_s,
         "tracked_real_time_factor": tracked / wall if wall > 0 else None,
         "temperatures": temps,
         "contents": {n: c for n, c in world.state.contents.items() if c},

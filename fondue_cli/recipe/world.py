@@ -96,6 +96,10 @@ class RecipeWorld(SimBackend):
                 self._add_contents(pot, self.state.contents.get(s.model, {}))
         self.thermometers: dict[str, object] = {}
         self._time_offset = 0.0
+        #: kitchen time that passed without physics (waits, :meth:`fast_forward`), s
+        self.fast_forwarded_s = 0.0
+        #: physics steps simulated (motions and gripper actions)
+        self.physics_steps = 0
         self.finger_target = [panda.FINGER_MAX for _ in self.arms]
         self._frozen: list[np.ndarray] | None = None
 
@@ -134,6 +138,7 @@ class RecipeWorld(SimBackend):
 
     def step(self) -> None:
         super().step()
+        self.physics_steps += 1
         self._after_step(self.dt)
 
     def _after_step(self, dt: float) -> None:
@@ -145,6 +150,7 @@ class RecipeWorld(SimBackend):
     def fast_forward(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass with the arms frozen (no physics steps)."""
         self._time_offset += seconds
+        self.fast_forwarded_s += seconds
         self._pour(seconds)
         self._heat(seconds)
 
@@ -271,6 +277,7 @@ class RecipeWorld(SimBackend):
             pb.setJointMotorControlArray(a.body, ARM_JOINTS, pb.VELOCITY_CONTROL, forces=[0.0] * 7,
                                          physicsClientId=self.cid)
             pb.stepSimulation(physicsClientId=self.cid)
+            self.physics_steps += 1
             self._time_offset += self.dt
             self._after_step(self.dt)
 
