@@ -2,7 +2,8 @@
 
 Tolerance: 1e-8 in the quantity's units (m, m/s, m/s^2, quaternion components) — the plans
 are exact optima (polished KKT solutions) reproducible to ~1e-12, so anything above 1e-8 is
-a change of the plan, not noise. Regenerate with `python tests/golden/update.py`.
+a change of the plan, not noise; the joints at the knots to 1e-6 rad. Regenerate with
+`python tests/golden/update.py`.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from fondue_cli.task.load import load_task
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p))
 TOLERANCE = 1e-8
+JOINT_TOLERANCE = 1e-6  # rad: the joints are an SQP's iterate (converged to 1e-3), reproducible to ~1e-12
 QUANTITIES = ("t", "position", "velocity", "acceleration", "orientation", "angular_velocity")
 
 
@@ -48,6 +50,22 @@ def mismatches(name: str, got: dict, want: dict) -> list[str]:
                     f"task {name}, arm {arm}, {q} at knot {k} (t = {t[k]:.3f} s){comp}: "
                     f"got {a[idx]:.12g}, stored {b[idx]:.12g} (diff {diff[idx]:.2e} > {TOLERANCE:g})"
                 )
+    for arm in want["arms"]:  # the joint trajectory: an SQP's answer, stored to JOINT_TOLERANCE
+        gj, wj = got["arms"][arm].get("joints"), want["arms"][arm].get("joints")
+        if (gj is None) != (wj is None):
+            out.append(f"task {name}, arm {arm}: joints {'missing' if gj is None else 'not stored'}")
+            continue
+        if gj is None:
+            continue
+        a, b = np.array(gj["q"]), np.array(wj["q"])
+        if a.shape != b.shape:
+            out.append(f"task {name}, arm {arm}, joints: shape {a.shape}, stored {b.shape}")
+            continue
+        diff = np.abs(a - b)
+        if diff.size and diff.max() > JOINT_TOLERANCE:
+            k, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
+            out.append(f"task {name}, arm {arm}, joint {j + 1} at knot {k}: got {a[k, j]:.9g}, stored "
+                       f"{b[k, j]:.9g} (diff {diff[k, j]:.2e} > {JOINT_TOLERANCE:g} rad)")
     if len(got["constraints"]) != len(want["constraints"]):
         out.append(f"task {name}: {len(got['constraints'])} constraints, stored {len(want['constraints'])}")
     for c, s in zip(got["constraints"], want["constraints"]):

@@ -146,7 +146,8 @@ def test_sparse_and_condensed_qp_agree(plans, name):
 def test_sparse_and_condensed_qp_agree_with_inequalities():
     text = (ROOT / "tasks" / "via-table.yaml").read_text().replace("duration: 3.0", "duration: 1.0")
     task = load_task_text(text, "short.yaml")
-    a, b = plan_task(task), plan_task(task, form="condensed")
+    # the position QP's two forms (this shortened motion is too fast for the joints: Cartesian only)
+    a, b = plan_task(task, joints=False), plan_task(task, form="condensed", joints=False)
     np.testing.assert_allclose(a.arms["right"].knots.position, b.arms["right"].knots.position, atol=1e-9, rtol=0)
     assert any(r.margin is not None and abs(r.margin) < 1e-9 for r in a.constraints)  # active
 

@@ -157,7 +157,9 @@ def test_a_push_is_rejected_and_the_arm_returns_to_the_plan(controller):
 def test_saturation_stop_triggers_and_holds_the_arm():
     task = short_task(duration=0.3, goal="[0.45, 0.30, 0.25]",
                       extra="tracking: {max_position_error: 0.5, max_orientation_error: 3.0}")
-    result, report = run(task, "osc")
+    # the whole-arm plan refuses this motion (too fast for the joints); the guard is the safety
+    # net for what a plan cannot foresee, so it is tested on the Cartesian plan alone
+    result, report = run(task, "osc", whole_arm=False)
     assert result.stopped and result.stop_kind in {"saturation", "joint_velocity_limit"}, report["reason"]
     assert not report["ok"] and report["reason"]
     assert held_still(result)

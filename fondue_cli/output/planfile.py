@@ -13,8 +13,10 @@ import json
 import math
 from pathlib import Path
 
+from fondue_cli.planning.joints import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
+from fondue_cli.robot.panda import JOINT_NAMES as PANDA_JOINTS
 
 PLAN_FILE_VERSION = 1
 
@@ -44,6 +46,25 @@ def item_json(r: ItemReport) -> dict:
     return d
 
 
+def joints_json(jt: JointTrajectory, knots: bool = False) -> dict:
+    """An arm's ``joints`` block: names, q and q̇ at every sample (or knot), and the figures."""
+    def peak(x: tuple[float, int, float]) -> dict:
+        return {"fraction": x[0], "joint": PANDA_JOINTS[x[1]], "t": x[2]}
+
+    return {
+        "names": list(PANDA_JOINTS),
+        "q": (jt.q_knots if knots else jt.q).tolist(),
+        "dq": (jt.dq_knots if knots else jt.dq).tolist(),
+        "peak_speed": peak(jt.peak_speed),
+        "peak_acceleration": peak(jt.peak_acceleration),
+        "peak_jerk": peak(jt.peak_jerk),
+        "limit_margin": peak(jt.limit_margin),
+        "min_singular_value": {"value": jt.min_singular_value[0], "t": jt.min_singular_value[1]},
+        "pose_error_m": jt.pose_error,
+        "rotation_error_rad": jt.rotation_error,
+    }
+
+
 def plan_dict(plan: Plan, knots: bool = False) -> dict:
     """The plan file as a dict; ``knots`` selects knot resolution instead of the control rate."""
     task = plan.task
@@ -59,6 +80,8 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
             "angular_velocity": tr.angular_velocity.tolist(),
             "angular_acceleration": tr.angular_acceleration.tolist(),
         }
+        if plan.joints is not None:
+            arms[name]["joints"] = joints_json(plan.joints[name], knots)
     s = plan.solver
     return {
         "fondue": PLAN_FILE_VERSION,

@@ -6,6 +6,7 @@ import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
 
+from fondue_cli.planning.joints import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 
@@ -29,6 +30,16 @@ def _detail(r: ItemReport) -> str:
     if "max_off_line_m" in d:
         parts.append(f"off the axis line <= {d['max_off_line_m']:.1e} m")
     return ", ".join(parts)
+
+
+def joint_line(jt: JointTrajectory) -> str:
+    """The joints' figures: peak speed and acceleration (fractions of the limits), the
+    nearest position limit (fraction of the joint's range), the singularity margin."""
+    sp, acc, jerk, lim = jt.peak_speed, jt.peak_acceleration, jt.peak_jerk, jt.limit_margin
+    return (f"joints: peak speed {sp[0] * 100:.0f} % of the limit (joint {sp[1] + 1} at {sp[2]:.2f} s), "
+            f"acceleration {acc[0] * 100:.0f} %, jerk {jerk[0] * 100:.0f} %, nearest position limit "
+            f"{lim[0] * 100:.0f} % of the range away (joint {lim[1] + 1} at {lim[2]:.2f} s), "
+            f"smallest singular value {jt.min_singular_value[0]:.3f}")
 
 
 def plan_summary(plan: Plan) -> str:
@@ -56,6 +67,8 @@ def plan_summary(plan: Plan) -> str:
             f"               rotation {np.degrees(turned):.1f} deg, peak angular speed {wpeak:.3f} rad/s, "
             f"goal orientation error {goal.details.get('orientation_error_rad', 0.0):.1e} rad{how}"
         )
+        if plan.joints is not None:
+            lines.append("               " + joint_line(plan.joints[name]))
     if plan.constraints:
         lines.append("  constraints:")
         lines.append(f"    {'#':>2}  {'type':<15} {'arms':<12} {'time':<17} {'residual':>9}  ok   line  notes")

@@ -25,7 +25,10 @@ from fondue_cli.planning.report import (
     separation_details,
 )
 from fondue_cli.planning.samples import Timeline
+from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints
 from fondue_cli.planning.upsample import knot_velocity, upsample
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.robot.panda import READY_Q
 from fondue_cli.task import model as m
 
 
@@ -84,6 +87,8 @@ class Plan:
     orientation: dict[str, "ori.ArmOrientation"] = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
+    joints: dict[str, JointTrajectory] | None = None  # per arm (None: a Cartesian plan only)
+    joint_stats: JointPlanStats | None = None
 
     @property
     def constraints(self) -> list[ItemReport]:
@@ -94,11 +99,17 @@ class Plan:
         return all(r.satisfied for r in self.items)
 
 
-def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> Plan:
+def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
+              joints: bool = True, starts: dict[str, np.ndarray] | None = None,
+              fixed_starts: frozenset[str] | set[str] = frozenset()) -> Plan:
     """Plan every arm of ``task``; raise FondueError if it cannot be planned.
 
     ``form``: the position QP's form (sparse, or the thesis's condensed one);
-    ``orientation``: ``sqp`` (whole-horizon, the default) or the thesis's ``mpc``.
+    ``orientation``: ``sqp`` (whole-horizon, the default) or the thesis's ``mpc``;
+    ``joints``: also plan each arm's joint trajectory (:mod:`.joints`), from ``starts``
+    (per arm a configuration near its start pose; default READY_Q, the home posture) —
+    kept exactly for the arms in ``fixed_starts`` (they are there), and the posture the
+    self-motion keeps near.
     """
     t_start = time.perf_counter()
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
@@ -155,8 +166,71 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
     for o in orientations.values():
         ctrl = o.a if o.order == 2 else o.w
         o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
+    joint_plans, joint_stats = None, None
+    if joints:
+        joint_plans, joint_stats = _plan_joints(task, tl, arms, starts or {}, set(fixed_starts))
     return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
-                orientations, orientation, o_cost)
+                orientations, orientation, o_cost, joint_plans, joint_stats)
+
+
+def _plan_joints(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray],
+                 fixed: set[str]) -> tuple[dict[str, JointTrajectory], JointPlanStats]:
+    """The joint stage (:func:`fondue_cli.planning.joints.plan_joints`) on the hand paths."""
+    paths, seeds = {}, {}
+    for name, ap in arms.items():
+        arm = task.arms[name]
+        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)))
+        s = ap.samples
+        paths[name] = (model, HandPath(tl.dt, tl.D, s.position, quat.to_matrix(s.orientation),
+                                       s.velocity, s.angular_velocity, tl.order))
+        seeds[name] = np.asarray(starts.get(name, READY_Q), float)
+    try:
+        return plan_joints(paths, seeds, fixed_start=fixed, posture=seeds)
+    except JointPlanError as err:
+        raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
+
+
+def joint_diagnostics(task: m.Task, err: JointPlanError) -> list[Diagnostic]:
+    """Why the arm cannot follow the planned path, at the task item nearest in time (the
+    goal, a via, an approach ... that puts the hand where the arm cannot follow)."""
+    near = _nearest_item(task, err.arm, err.t)
+    out = [Diagnostic(err.message, None, _JOINT_HINTS.get(err.kind), task.file)]
+    if near is not None:
+        label, mark = near
+        out.append(Diagnostic(f"nearest target in time: {label}", mark, None, task.file))
+    return out
+
+
+_JOINT_HINTS = {
+    "unreachable": "move the targets closer to the arm's base, or the base closer",
+    "limits": "change the orientation asked of the hand there, or move the target",
+    "speed": "make the task's duration longer",
+    "acceleration": "make the task's duration longer",
+    "jerk": "make the task's duration longer",
+    "singular": "move the targets away from the arm's base axis and from full stretch",
+}
+
+
+def _nearest_item(task: m.Task, arm: str, t: float) -> tuple[str, m.Mark | None] | None:
+    """The start, goal or timed constraint of ``arm`` nearest in time to ``t``."""
+    a = task.arms.get(arm)
+    if a is None:
+        return None
+    candidates: list[tuple[float, str, m.Mark | None]] = []
+    if a.start is not None:
+        candidates.append((0.0, f"the start of arm '{arm}'", a.start.mark))
+    candidates.append((task.duration, f"the goal of arm '{arm}'", a.goal.mark))
+    for c in task.constraints:
+        if arm not in c.arms:
+            continue
+        ct = getattr(c, "t", None)
+        w = getattr(c, "window", None)
+        if w is not None:
+            ct = min(max(t, w.t0), w.t1)
+        if ct is not None:
+            candidates.append((float(ct), c.describe(), c.mark))
+    _, label, mark = min(candidates, key=lambda x: abs(x[0] - t))
+    return label, mark
 
 
 def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"]) -> dict[str, np.ndarray]:

@@ -19,6 +19,8 @@ import math
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 
 from fondue_cli.backends.joint_path import JointPath, JointPathTracker, start_configuration
 from fondue_cli.backends.model_error import perturb_inertias
@@ -66,16 +68,23 @@ def arm_models(task: tm.Task, model_error: float = 0.0, seed: int = 0) -> dict[s
 
 
 def run_task(task: tm.Task, backend, controller: str | None = None, *, model_error: float = 0.0,
-             seed: int = 0, sink: Sink | None = None, **kw) -> RunResult:
-    """Plan ``task`` (from the arms' current poses where it has no start) and run it."""
+             seed: int = 0, sink: Sink | None = None, whole_arm: bool = True, **kw) -> RunResult:
+    """Plan ``task`` (from the arms' current poses where it has no start) and run it.
+
+    ``whole_arm``: plan the joints too (and refuse what they cannot do); False tracks a
+    Cartesian plan only — the run-time guards are then all that stops a bad motion (tests of
+    those guards)."""
     models = arm_models(task, model_error, seed)
     states = [RobotState() for _ in backend.arm_names]
     poses = {}
     for i, name in enumerate(backend.arm_names):
         backend.read(i, states[i])
         poses[name] = models[name].tool_pose(states[i].q)
+    here = {name for name, arm in task.arms.items() if arm.start is None}  # they start where they are
     task = with_current_starts(task, poses)
-    plan = plan_task(task)
+    plan = plan_task(task, joints=whole_arm,
+                     starts={name: states[i].q.copy() for i, name in enumerate(backend.arm_names)},
+                     fixed_starts=here)
     if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first
         sink.begin(plan)
     return run_plan(plan, backend, controller, models=models, model_error=model_error, sink=sink, **kw)
@@ -110,16 +119,22 @@ def run_plan(plan: Plan, backend, controller: str | None = None, *, models: dict
         s = plan.arms[name].samples
         model = models[name]
         p0, R0 = s.position[0], quat.to_matrix(s.orientation[0])
-        q0, pe, re = start_configuration(model, p0, R0, states[i].q)
-        if pe > 1e-6 or re > 1e-6:
-            raise FondueError(f"arm '{name}': no joint configuration reaches the plan's start "
-                              f"within the joint limits (closest: {pe * 1000:.2f} mm, {re:.4f} rad)",
-                              exit_code=3)
+        jt = plan.joints[name] if plan.joints is not None else None
+        if jt is not None:  # the planned joints: the approach ends on them, the posture follows them
+            q0 = jt.q[0].copy()
+        else:
+            q0, pe, re = start_configuration(model, p0, R0, states[i].q)
+            if pe > 1e-6 or re > 1e-6:
+                raise FondueError(f"arm '{name}': no joint configuration reaches the plan's start "
+                                  f"within the joint limits (closest: {pe * 1000:.2f} mm, {re:.4f} rad)",
+                                  exit_code=3)
         q_starts.append(q0)
         ref = Reference.from_trajectory(s, disc, pad=max(64, task.tracking.horizon + 2))
-        trackers.append(make_tracker(controller, model, ref, task.tracking, q_start=q0))
+        trackers.append(make_tracker(controller, model, ref, task.tracking, q_start=q0,
+                                     joints=(jt.q, jt.self_motion) if jt is not None else None))
         settle_ref = Reference.hold(p0, s.orientation[0], disc, pad=max(64, task.tracking.horizon + 2))
-        holds_at_start.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0))
+        holds_at_start.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0,
+                                           joints=(q0[None], np.zeros((1, 7))) if jt is not None else None))
     mode = trackers[0].mode
     lim = models[names[0]].limits
     paths = [JointPath(states[i].q, q_starts[i], lim.dq_max, lim.ddq_max) for i in range(n_arms)]

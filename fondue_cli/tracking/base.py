@@ -131,6 +131,7 @@ class TaskTracker:
         m = self.model
         m.update(state.q, state.dq)
         k = self.k = self.sample(state.t)
+        self.posture.at(k)  # a followed joint plan's sample (no-op without one)
         ref = self.ref
         p, R = m.pose()
         e = self.e

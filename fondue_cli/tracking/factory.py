@@ -18,11 +18,14 @@ CONTROLLERS = tuple(TRACKERS)
 
 
 def make_tracker(controller: str, model: PandaModel, reference: Reference, tracking: Tracking,
-                 q_start: np.ndarray | None = None) -> TaskTracker:
+                 q_start: np.ndarray | None = None,
+                 joints: tuple[np.ndarray, np.ndarray] | None = None) -> TaskTracker:
     """The tracker ``controller`` (ik | osc | mpc) for one arm, with the task's settings.
 
     ``q_start`` is the arm's configuration at the plan's start: the posture task pulls
-    towards it unless the task sets ``tracking.posture``.
+    towards it unless the task sets ``tracking.posture``. ``joints``: the plan's joint
+    trajectory (q, q̇) (N, 7) at the reference's samples: the posture then follows it
+    (:meth:`~.posture.Posture.follow`), so that the arm moves like the plan, elbow included.
     """
     if controller not in TRACKERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, not {controller!r}")
@@ -33,4 +36,7 @@ def make_tracker(controller: str, model: PandaModel, reference: Reference, track
               max_orientation_error=tracking.max_orientation_error)
     if controller == "mpc":
         kw["q_start"] = q_start
-    return TRACKERS[controller](model, reference, **kw)
+    tracker = TRACKERS[controller](model, reference, **kw)
+    if joints is not None and tracking.posture is None:
+        tracker.posture.follow(*joints)
+    return tracker

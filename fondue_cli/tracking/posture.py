@@ -53,6 +53,8 @@ MARGIN = 0.25
 BARRIER = 10.0
 #: Default bound (rad/s, 2-norm) of the nullspace velocity the posture asks for.
 MAX_SPEED = 1.0
+#: The repulsion's band (rad) when following a planned joint trajectory (:meth:`Posture.follow`).
+FOLLOW_MARGIN = 0.02
 
 
 class Posture:
@@ -82,6 +84,41 @@ class Posture:
         self.out = np.zeros(7)
         self._t = np.zeros(7)
         self._set_scale(self.k)
+        self._q_ref: np.ndarray | None = None
+        self._dq_ref: np.ndarray | None = None
+        self._k_ref = -1
+        #: q̇_ref(t) of a followed joint trajectory (0 otherwise): the posture's feedforward
+        self.feedforward = np.zeros(7)
+
+    def follow(self, q_ref: np.ndarray, dq_ref: np.ndarray, margin: float = FOLLOW_MARGIN) -> None:
+        """Pull towards a planned joint trajectory instead of one configuration: at
+        reference sample k (:meth:`at`), ``q_s = q_ref[k]`` and the target velocities gain
+        the plan's self-motion rate, ``q̇₀ = q̇_ref[k] + k e(q)`` (``ν₀ = q̇_ref[k] + k e(q)/2``)
+        with ``dq_ref`` the elbow's part of the planned q̇ (n nᵀ q̇, which the nullspace
+        projection passes whole; the task's part would leak through its damping), so that
+        the self-motion moves with the plan instead of lagging behind it. The plan
+        already keeps its margin from the limits; the repulsion then starts ``margin``
+        (rad) inside them only, so as not to push the arm off a plan that passes nearer."""
+        self._q_ref = np.asarray(q_ref, float)
+        self._dq_ref = np.asarray(dq_ref, float)
+        self._k_ref = -1
+        self.lo = self.lo - self.margin + margin
+        self.hi = self.hi + self.margin - margin
+        self.margin = float(margin)
+        self.at(0)
+
+    def at(self, k: int) -> None:
+        """Follow the planned trajectory's sample k (clipped to its last; no-op without one)."""
+        if self._q_ref is None:
+            return
+        n = len(self._q_ref)
+        k = k if k < n else n - 1
+        if k == self._k_ref:
+            return
+        self._k_ref = k
+        np.copyto(self.q_stable, self._q_ref[k])
+        np.multiply(self.q_stable, self._c, out=self._cqs)
+        np.copyto(self.feedforward, self._dq_ref[k] if k < n - 1 else 0.0)
 
     def _set_scale(self, c: float) -> None:
         """Precompute ``c e(q) = c q_s − c(1 + γ) q + cγ clip(q, l, u)``."""
@@ -111,19 +148,25 @@ class Posture:
         return out
 
     def velocity(self, q: np.ndarray) -> np.ndarray:
-        """The velocity target ``k e(q)`` of :meth:`~.priority.Resolver.velocity` (before its
-        projection and bound; a preallocated array, overwritten at the next call)."""
-        return self.scaled(q, self.k)
+        """The velocity target ``k e(q)`` (+ q̇_ref when following a plan) of
+        :meth:`~.priority.Resolver.velocity` (before its projection and bound; a
+        preallocated array, overwritten at the next call)."""
+        out = self.scaled(q, self.k)
+        out += self.feedforward
+        return out
 
     def spring(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The damper's velocity target ``ν₀ = k e(q)/2`` of
-        :meth:`~.priority.Resolver.nullspace_acceleration` (into ``out``, default a
+        """The damper's velocity target ``ν₀ = k e(q)/2`` (+ q̇_ref when following a plan)
+        of :meth:`~.priority.Resolver.nullspace_acceleration` (into ``out``, default a
         preallocated array overwritten at the next call)."""
-        return self.scaled(q, 0.5 * self.k, out)
+        out = self.scaled(q, 0.5 * self.k, out)
+        out += self.feedforward
+        return out
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """``q̈₀ = k² e(q) − 2k q̇`` in joint space, before any projection or bound (a
-        preallocated array, overwritten at the next call)."""
+        """``q̈₀ = k² e(q) + 2k (q̇_ref − q̇)`` in joint space (q̇_ref = 0 without a plan),
+        before any projection or bound (a preallocated array, overwritten at the next call)."""
         out = self.scaled(q, self.k * self.k)
         out -= (2.0 * self.k) * dq
+        out += (2.0 * self.k) * self.feedforward
         return out
