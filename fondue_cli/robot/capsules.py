@@ -365,7 +365,7 @@ def _surface_points(c: Capsule, n: int) -> np.ndarray:
     u = axis / length if length > 0 else np.array([0.0, 0.0, 1.0])
     e1, e2 = (x[0] for x in _perpendicular(u[None]))
     side, caps = 2 * math.pi * r * length, 4 * math.pi * r * r
-    n_side = int(round(n * side / (side + caps)))
+    n_side = round(n * side / (side + caps))
     n_cap = max(n - n_side, 2)
     k = max(int(math.sqrt(n_side * length / (2 * math.pi * r))), 1) if n_side else 0
     pts = []
