@@ -38,8 +38,8 @@ def segment_segment(
     the lines is ``s = (b f − c e)/(a e − b²)``, clamped to [0, 1]; then ``t = (b s + f)/e``,
     and when t leaves [0, 1] it is clamped and s re-optimised for it: ``s = clamp(−c/a)`` at
     t = 0, ``clamp((b − c)/a)`` at t = 1 (Ericson, "Real-Time Collision Detection", 5.1.9).
-    Parallel segments (``a e − b² = 0``) start from s = 0; points (a = 0 or e = 0) go
-    through the same clamps.
+    Parallel segments (``a e − b² = 0``) start from s = 0; a point as the second segment
+    (e = 0) has t = 0 and ``s = clamp(−c/a)``; a point as the first (a = 0) has s = 0.
     """
     d1 = Q1 - P1
     d2 = Q2 - P2
@@ -52,7 +52,7 @@ def segment_segment(
         t = np.where(e > 0.0, (b * s + f) / e, 0.0)
         s_lo = np.where(a > 0.0, np.clip(-c / a, 0.0, 1.0), 0.0)
         s_hi = np.where(a > 0.0, np.clip((b - c) / a, 0.0, 1.0), 0.0)
-    s = np.where(t < 0.0, s_lo, np.where(t > 1.0, s_hi, s))
+    s = np.where((t < 0.0) | (e == 0.0), s_lo, np.where(t > 1.0, s_hi, s))
     t = np.clip(t, 0.0, 1.0)
     v = w + s * d1 - t * d2
     return np.sqrt(_dot(v, v)), s, t
@@ -147,3 +147,52 @@ def _segment_box_depth(P: np.ndarray, Q: np.ndarray, half: np.ndarray) -> np.nda
         both = np.minimum(support - np.minimum(nP, nQ), support + np.maximum(nP, nQ))
         depth = np.where(ok, np.minimum(depth, both), depth)
     return depth
+
+
+def point_cylinder(x: np.ndarray, radius: np.ndarray, half_height: np.ndarray) -> np.ndarray:
+    """Signed distance from points ``x`` (``(3, ...)``, cylinder frame: axis z, centred) to the
+    cylinder ``ρ = √(x² + y²) ≤ r, |z| ≤ h``.
+
+    With ``a = ρ − r`` and ``b = |z| − h``: outside ``√(max(a, 0)² + max(b, 0)²)``, inside
+    ``max(a, b)``.
+    """
+    a = np.hypot(x[0], x[1]) - radius
+    b = np.abs(x[2]) - half_height
+    outside = np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
+    return np.where((a > 0.0) | (b > 0.0), outside, np.maximum(a, b))
+
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def segment_cylinder(P: np.ndarray, Q: np.ndarray, radius: np.ndarray, half_height: np.ndarray,
+                     iterations: int = 64) -> np.ndarray:
+    """``min_s sd(P + s (Q − P), cylinder)`` over s ∈ [0, 1] (cylinder frame, ``(3, ...)``).
+
+    The signed distance to a convex set is convex, and so is its restriction to a segment:
+    golden-section search finds the minimiser within ``0.618^64 ≈ 4e-14`` of [0, 1] (the
+    distance then within about that times the segment's length). When the result is
+    positive it is the distance between the segment and the cylinder; when it is not, they
+    overlap and the penetration depth is not this number (the caller asks coal).
+    """
+    P, Q, radius, half_height = np.broadcast_arrays(P, Q, radius, half_height)
+    radius, half_height = radius[0], half_height[0]
+    d = Q - P
+
+    def f(s: np.ndarray) -> np.ndarray:
+        return point_cylinder(P + s * d, radius, half_height)
+
+    lo = np.zeros(P.shape[1:])
+    hi = np.ones(P.shape[1:])
+    x1 = hi - _GOLDEN * (hi - lo)
+    x2 = lo + _GOLDEN * (hi - lo)
+    f1, f2 = f(x1), f(x2)
+    for _ in range(iterations):
+        left = f1 < f2  # the minimum is in [lo, x2]
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x_new = np.where(left, hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo))
+        f_new = f(x_new)
+        x1, x2 = np.where(left, x_new, x2), np.where(left, x1, x_new)
+        f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
+    return np.minimum(np.minimum(f1, f2), np.minimum(f(np.zeros_like(lo)), f(np.ones_like(lo))))
