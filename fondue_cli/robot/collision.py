@@ -897,5 +897,6 @@ class CollisionModel:
         for m in range(len(t)):
             Ta.setTransform(Ru[m], pu[m])
             Tb.setTransform(Rv[m], pv[m])
+            res.clear()  # coal keeps a penetration of an earlier call in a reused result
             values[m] = coal.distance(P[U[m]].geometry, Ta, P[V[m]].geometry, Tb, req, res)
         return values

@@ -2,26 +2,40 @@
 
 The eleven capsules of :mod:`.capsules` give 55 pairs per arm. Three kinds are left out:
 
-* **adjacent**: a link and its neighbour through one joint (link0–link1 … link6–link7,
-  link7–hand, hand–finger): their capsules overlap at the joint in every configuration
-  (200,000 samples: 100 %) — the joint is where they meet, not a collision;
-* **fixed together**: bodies on the same joint cannot move relative to each other (link7,
-  hand and both fingers all ride joint 7, the fingers locked open), so their distance
-  never changes (link7–left finger 24.7 mm, link7–right finger 42.5 mm, finger–finger
-  67.6 mm);
-* **never within 1 cm**, by sampling as MoveIt's setup assistant does ("never in
-  collision"), with a margin: :func:`clearances` draws 200,000 configurations uniformly in
-  the joint limits, takes each pair's smallest capsule distance, and refines the five
-  closest samples by a bounded local minimisation (L-BFGS-B) of that pair's distance. A
-  pair whose refined minimum stays at or above 1 cm is in :data:`NEVER_CLOSE`, with that
-  minimum (mm, seed 0). No pair of capsules was found always in collision beyond the
-  adjacent ones.
+* **adjacent** (10): a link and its neighbour through one joint (link0–link1 …
+  link6–link7, link7–hand, hand–finger): their capsules overlap at the joint in every
+  configuration (200,000 samples: 100 %) — the joint is where they meet, not a collision;
+* **fixed together** (3 more): bodies on the same joint cannot move relative to each other
+  (link7, the hand and both fingers all ride joint 7, the fingers locked open), so their
+  distance never changes (link7–left finger 22.7 mm, link7–right finger 40.5 mm,
+  finger–finger 65.6 mm);
+* **never within 1 cm** (16, :data:`NEVER_CLOSE`), by sampling as MoveIt's setup assistant
+  does ("never in collision"), with a margin: :func:`clearances` draws 200,000
+  configurations uniformly in the joint limits (seed 0), takes each pair's smallest capsule
+  distance, and refines the five closest samples by a bounded local minimisation
+  (L-BFGS-B) of that pair's distance. A pair whose refined minimum stays at or above 1 cm
+  is left out. No pair beyond the adjacent ones is in collision in every sample.
 
-Every other pair is checked, among them the ones the Panda really can hit (link5 with
-link7, the hand and the fingers when joint 6 folds; the hand against link0–link2). Two of
-them are close by construction: at READY_Q link5–link7 is 9 mm apart and link5–hand 37 mm
-(the URDF meshes: 20 mm and 43 mm): a planner's margin for these pairs must be smaller
-than for the world.
+The numbers (``python -m fondue_cli.robot.self_collision``; min = refined smallest capsule
+distance, then the share of samples in collision)::
+
+    never within 1 cm (mm):  link3–fingers 15.0, link3–link5 17.2, link2–link4 38.7,
+      link4–hand 43.0, link3–hand 50.2, link1–link4 66.9, link6–fingers 84.6,
+      link1–link3 86.7, link0–link2 95.3, link4–link7 102.1, link4–link6 105.7,
+      link0–link3 113.5, link3–link7 114.0, link3–link6 132.4
+    checked, never in collision in the samples:  link0–link4 5.2 mm, link4–fingers 7.1 mm,
+      link6–hand 9.1 mm
+    checked, in collision in some samples:  link5–link7 33.1 %, link5–hand 14.7 %,
+      link5–fingers 1.8–2.3 %, link0–link5/6/7/hand/fingers 0.6–2.1 %,
+      link1–link5/6/7/hand/fingers 0.5–1.5 %, link2–link5/6/7/hand/fingers 0.3–0.8 %
+
+22 pairs per arm are checked. link5–link7 and link5–hand are close by construction (link6
+between them is short): at READY_Q their capsules are 7.0 mm and 35.4 mm apart (the URDF
+meshes 22.1 mm and 66.8 mm). Over 20,000 uniform samples the capsules of link5 and link7
+touch in 33 % of the configurations (joint 6 folding the wrist back) and the meshes in
+6.3 %; in 65 % of the capsules' contacts the meshes are still 1 cm or more apart
+(link5–hand: 14.9 %, 7.2 %, 33 %). A planner's margin for these pairs must be smaller than
+for the world, and the capsules forbid part of joint 6's range that the real arm can use.
 """
 
 from __future__ import annotations
@@ -45,23 +59,22 @@ ADJACENT: frozenset[frozenset[str]] = frozenset(
 #: Pairs that never come within 1 cm of each other (see the module docstring), with the
 #: smallest capsule distance found (m).
 NEVER_CLOSE: dict[frozenset[str], float] = {
-    frozenset(("panda_link6", "panda_hand")): 0.0111,
-    frozenset(("panda_link3", "panda_rightfinger")): 0.0170,
-    frozenset(("panda_link3", "panda_leftfinger")): 0.0170,
-    frozenset(("panda_link3", "panda_link5")): 0.0192,
-    frozenset(("panda_link2", "panda_link4")): 0.0407,
-    frozenset(("panda_link4", "panda_hand")): 0.0450,
-    frozenset(("panda_link3", "panda_hand")): 0.0522,
-    frozenset(("panda_link1", "panda_link4")): 0.0689,
-    frozenset(("panda_link6", "panda_leftfinger")): 0.0866,
-    frozenset(("panda_link6", "panda_rightfinger")): 0.0866,
-    frozenset(("panda_link1", "panda_link3")): 0.0887,
-    frozenset(("panda_link0", "panda_link2")): 0.0973,
-    frozenset(("panda_link4", "panda_link7")): 0.1041,
-    frozenset(("panda_link4", "panda_link6")): 0.1077,
-    frozenset(("panda_link0", "panda_link3")): 0.1155,
-    frozenset(("panda_link3", "panda_link7")): 0.1160,
-    frozenset(("panda_link3", "panda_link6")): 0.1344,
+    frozenset(("panda_link3", "panda_rightfinger")): 0.0150,
+    frozenset(("panda_link3", "panda_leftfinger")): 0.0150,
+    frozenset(("panda_link3", "panda_link5")): 0.0172,
+    frozenset(("panda_link2", "panda_link4")): 0.0387,
+    frozenset(("panda_link4", "panda_hand")): 0.0430,
+    frozenset(("panda_link3", "panda_hand")): 0.0502,
+    frozenset(("panda_link1", "panda_link4")): 0.0669,
+    frozenset(("panda_link6", "panda_leftfinger")): 0.0846,
+    frozenset(("panda_link6", "panda_rightfinger")): 0.0846,
+    frozenset(("panda_link1", "panda_link3")): 0.0867,
+    frozenset(("panda_link0", "panda_link2")): 0.0953,
+    frozenset(("panda_link4", "panda_link7")): 0.1021,
+    frozenset(("panda_link4", "panda_link6")): 0.1057,
+    frozenset(("panda_link0", "panda_link3")): 0.1135,
+    frozenset(("panda_link3", "panda_link7")): 0.1140,
+    frozenset(("panda_link3", "panda_link6")): 0.1324,
 }
 
 MARGIN = 0.01  # m: a pair whose sampled and refined minimum stays above this is never checked
