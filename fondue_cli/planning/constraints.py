@@ -63,6 +63,22 @@ class Block:
     t: np.ndarray
 
 
+@dataclass(frozen=True)
+class HandRow:
+    """A linear row on the hands' positions at one control sample ``s``:
+    ``Σ_arm g[arm] · p_arm(s) ≥ rhs``, for ``item`` (a clearance the joints could not keep,
+    linearised in the hands' positions: :mod:`fondue_cli.planning.plan`)."""
+
+    item: Item
+    s: int
+    gradients: tuple[tuple[str, np.ndarray], ...]  # (arm, (3,)) m per m
+    rhs: float
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        return tuple(arm for arm, _ in self.gradients)
+
+
 def start_item(arm: m.Arm) -> Item:
     pose = arm.planned_start
     label = f"start of arm '{arm.name}'" + (" (home)" if pose.kind == "home" else "")
@@ -108,6 +124,24 @@ class Compiler:
                 continue
             C = weighted_rows(self._S(arm, s, qty), W)
             out.append(self._block(item, sense, C, W @ value, t))
+        return out
+
+    def hand_rows(self, rows: list[HandRow]) -> list[Block]:
+        """The blocks of :class:`HandRow` s (one block per item, a row per sample)."""
+        by_item: dict[Item, list[HandRow]] = {}
+        for r in rows:
+            by_item.setdefault(r.item, []).append(r)
+        out = []
+        for item, rs in by_item.items():
+            C = None
+            for r in rs:
+                row = None
+                for arm, g in r.gradients:
+                    part = per_sample_rows(self._S(arm, np.array([r.s]), "position"), np.asarray(g)[None])
+                    row = part if row is None else row + part
+                C = row if C is None else sp.vstack([C, row])
+            b = np.array([r.rhs for r in rs])
+            out.append(self._block(item, "ge", C, b, np.array([r.s for r in rs]) * self.tl.dt))
         return out
 
     # -- start and goal --------------------------------------------------------------------

@@ -470,6 +470,7 @@ def _qp_step(arms: list[_Arm], clearance_rows: list[ClearanceRow], d_min: float,
     A, c = _smoothness(arms, K, h, posture, posture_weight)
     lo_lim, hi_lim = Q_MIN + LIMIT_MARGIN, Q_MAX - LIMIT_MARGIN
     v_lim = SPEED_FRACTION * h * DQ_MAX
+    a_lim = SPEED_FRACTION * h * h * DDQ_MAX
     # soft rows  g·α ≤ b + s  as (row cols, row vals, b); every row gets its own slack
     r_idx, c_idx, vals, rhs = [], [], [], []
     n_rows = 0
@@ -494,6 +495,15 @@ def _qp_step(arms: list[_Arm], clearance_rows: list[ClearanceRow], d_min: float,
             add(cols[up][:, None], n[up][:, None], (hi_lim - q)[up])
         if dn.any():
             add(cols[dn][:, None], -n[dn][:, None], (q - lo_lim)[dn])
+        if K > 2:  # accelerations: |Δ²q_k| ≤ f h² q̈_max, where they come near it
+            d2 = q[2:] - 2.0 * q[1:-1] + q[:-2]
+            hard = np.abs(d2) > 0.3 * a_lim
+            if hard.any():
+                kk, jj = np.nonzero(hard)
+                cc = np.stack([kk + 2 + i * K, kk + 1 + i * K, kk + i * K], axis=1)
+                vv = np.stack([n[kk + 2, jj], -2.0 * n[kk + 1, jj], n[kk, jj]], axis=1)
+                add(cc, vv, a_lim[jj] - d2[kk, jj])
+                add(cc, -vv, a_lim[jj] + d2[kk, jj])
         if K > 1:
             dq = np.diff(q, axis=0)
             fast = np.abs(dq) > 0.3 * v_lim
@@ -613,7 +623,7 @@ def _starts(a: _Arm, seed: np.ndarray, fixed: bool):
 
 
 #: Pairs closer than d_min + this get linearised rows (m).
-ACTIVATION = 0.03
+ACTIVATION = 0.01
 
 
 def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str, np.ndarray], *,
@@ -763,11 +773,31 @@ def _rows_at(arms: list[_Arm], model: ClearanceModel | None, d_min: float, watch
     q = _sample_configurations(arms, which)
     d, _ = model.sample_distances(q)
     out = []
-    for i in np.flatnonzero(d < d_min + ACTIVATION):
+    for i in _thin(np.flatnonzero(d < d_min + ACTIVATION), d):
         qi = {name: v[i] for name, v in q.items()}
         for pair, dist, grads in model.linearise(qi, d_min + ACTIVATION):
             out.append(ClearanceRow(int(which[i]), float(dist), grads, pair))
     return out
+
+
+#: Within a run of consecutive checked instants with a pair near its clearance, rows are
+#: written at every ROW_STRIDE-th one and at the run's closest (the smoothness carries them
+#: to the others; violations between are found by the final check at every sample).
+ROW_STRIDE = 4
+
+
+def _thin(near: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Every ROW_STRIDE-th index of each run of consecutive indices in ``near``, its ends
+    and its minimum of d."""
+    if len(near) <= 2:
+        return near
+    runs = np.split(near, np.flatnonzero(np.diff(near) > 1) + 1)
+    keep: set[int] = set()
+    for r in runs:
+        keep.update(r[::ROW_STRIDE].tolist())
+        keep.add(int(r[-1]))
+        keep.add(int(r[np.argmin(d[r])]))
+    return np.array(sorted(keep), int)
 
 
 def _close_samples(arms: list[_Arm], model: ClearanceModel, d_min: float) -> set[int]:
@@ -845,11 +875,18 @@ def _check(arms: list[_Arm], out: dict[str, JointTrajectory], samples, clearance
     if clearance is not None:
         q = {name: s[0] for name, s in samples.items()}
         d, pairs = clearance.sample_distances(q)
-        i = int(np.argmin(d))
-        if d[i] < d_min - 1e-6:
+        bad = np.flatnonzero(d < d_min - 1e-6)
+        if len(bad):
+            runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
+            worst = [int(r[np.argmin(d[r])]) for r in runs]
+            i = min(worst, key=lambda s: d[s])
             t = i * arms[0].path.dt
             a_name, b_name = pairs[i]
-            raise JointPlanError("clearance", arms[0].name, t,
-                                 f"{a_name} and {b_name} would come {d[i] * 100:.1f} cm close at t = {t:.3f} s "
-                                 f"(clearance {d_min * 100:.1f} cm) whatever the elbows do",
-                                 {"pair": pairs[i], "distance": float(d[i])})
+            c = clearance.clearance_of(pairs[i]) if hasattr(clearance, "clearance_of") else d_min
+            dist = d[i] + (c if hasattr(clearance, "clearance_of") else 0.0)
+            arm = next((a.name for a in arms if f"'{a.name}'" in a_name or f"'{a.name}'" in b_name), arms[0].name)
+            raise JointPlanError("clearance", arm, t,
+                                 f"{a_name} and {b_name} would come within {dist * 100:.1f} cm at t = {t:.3f} s "
+                                 f"(clearance {c * 100:.1f} cm) whatever the elbow does",
+                                 {"pair": pairs[i], "distance": float(dist), "clearance": float(c),
+                                  "violations": [(s, pairs[s]) for s in worst], "q": q})

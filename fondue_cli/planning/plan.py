@@ -25,6 +25,10 @@ from fondue_cli.planning.report import (
     separation_details,
 )
 from fondue_cli.planning.samples import Timeline
+from fondue_cli.planning.clearance import SceneClearance, between_samples, object_clearances, scene_model, \
+    task_clearance
+from fondue_cli.planning.constraints import HandRow
+from fondue_cli.planning.hand_clearance import clearance_rows, hand_rotations
 from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints
 from fondue_cli.planning.upsample import knot_velocity, upsample
 from fondue_cli.robot.model import PandaModel
@@ -89,6 +93,7 @@ class Plan:
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
     joints: dict[str, JointTrajectory] | None = None  # per arm (None: a Cartesian plan only)
     joint_stats: JointPlanStats | None = None
+    collision: CollisionReport | None = None  # the planned bodies' closest pairs
 
     @property
     def constraints(self) -> list[ItemReport]:
@@ -99,9 +104,36 @@ class Plan:
         return all(r.satisfied for r in self.items)
 
 
+#: Rounds of hand-path changes: plan the hands, plan the joints, add the clearances the
+#: joints could not keep to the hands' QP, again.
+HAND_ROUNDS = 5
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """How close the planned bodies come (every checked pair, every control sample).
+
+    ``min_distance`` (m) of ``pair`` at ``t`` (s); ``clearance`` (m) that pair's required
+    clearance; ``between_samples`` (m) how far a distance can dip between two samples below
+    the smaller of theirs (:func:`fondue_cli.planning.clearance.between_samples`); per arm
+    its closest pair (distance, pair, t); ``hand_rounds`` how many times the hands' path was
+    changed to keep clear; ``pairs`` how many pairs were checked.
+    """
+
+    min_distance: float
+    pair: tuple[str, str]
+    t: float
+    clearance: float
+    between_samples: float
+    per_arm: dict[str, tuple[float, tuple[str, str], float]]
+    hand_rounds: int
+    pairs: int
+
+
 def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
               joints: bool = True, starts: dict[str, np.ndarray] | None = None,
-              fixed_starts: frozenset[str] | set[str] = frozenset()) -> Plan:
+              fixed_starts: frozenset[str] | set[str] = frozenset(),
+              scene: SceneClearance | None = None) -> Plan:
     """Plan every arm of ``task``; raise FondueError if it cannot be planned.
 
     ``form``: the position QP's form (sparse, or the thesis's condensed one);
@@ -109,15 +141,78 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
     ``joints``: also plan each arm's joint trajectory (:mod:`.joints`), from ``starts``
     (per arm a configuration near its start pose; default READY_Q, the home posture) —
     kept exactly for the arms in ``fixed_starts`` (they are there), and the posture the
-    self-motion keeps near.
+    self-motion keeps near — clear of the scene (``scene``; default: the task's objects
+    and the table, :func:`fondue_cli.planning.clearance.scene_model`).
+
+    The whole-arm plan: the hands' paths (one QP per arm group), then the joints; where
+    the joints cannot keep a pair clear whatever the elbows do, the pair's distance is
+    linearised in the hands' positions at its closest samples — ``d ≈ d₀ + Σ_arm gᵀ δp``,
+    ``gᵀ = ∂d/∂q J⁺`` restricted to translation (the joints' least motion for a hand
+    displacement at fixed orientation) — and ``d₀ + gᵀ δp ≥ c`` joins the hands' QP as a
+    row of its own item (named for the two bodies), up to :data:`HAND_ROUNDS` times. An
+    infeasible hands' QP then names the conflict (the clearance and the goal or via that
+    forces the bodies together) like any other.
     """
     t_start = time.perf_counter()
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
     rotations = _hand_rotations(task, orientations)
-    groups: list[GroupPlan] = []
-    for arms in arm_groups(task):
+    if joints and scene is None:
+        scene = SceneClearance(scene_model(task), task_clearance(task), object_clearances(task))
+    hand_rows: list[HandRow] = []
+    rounds = 0
+    while True:
+        groups, arms, cost = _hands(task, form, orientations, rotations, hand_rows)
+        joint_plans, joint_stats = None, None
+        if not joints:
+            break
         try:
-            groups.append(plan_group(task, arms, form, rotations))
+            joint_plans, joint_stats = _plan_joints(task, groups[0].timeline, arms, starts or {},
+                                                    set(fixed_starts), scene)
+            break
+        except JointPlanError as err:
+            new = []
+            if err.kind == "clearance" and err.detail.get("q"):
+                new = clearance_rows(task, scene, err.detail["q"],
+                                     {n: ap.samples.position for n, ap in arms.items()}, hand_rotations(arms))
+            if not new or rounds >= HAND_ROUNDS:
+                raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
+            hand_rows += new
+            rounds += 1
+    tl = groups[0].timeline
+    items = _reports(task, groups, arms, orientations, rotations)
+    stats = [g.stats for g in groups]
+    status = next((s.status for s in stats if s.status != "solved"), "solved")
+    solver = SolverReport(
+        status=status,
+        iterations=sum(s.iterations for s in stats),
+        seconds=sum(s.seconds for s in stats),
+        build_seconds=sum(s.build_seconds for s in stats),
+        form=form,
+        solves=sum(s.solves for s in stats),
+        polished=sum(s.polished for s in stats),
+        variables=sum(s.variables for s in stats),
+        equalities=sum(s.equalities for s in stats),
+        inequalities=sum(s.inequalities for s in stats),
+        groups=[g.arms for g in groups],
+    )
+    o_cost = 0.0
+    for o in orientations.values():
+        ctrl = o.a if o.order == 2 else o.w
+        o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
+    collision = None
+    if joint_plans is not None and scene is not None:
+        collision = collision_report(scene, joint_plans, tl.dt, rounds)
+    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
+                orientations, orientation, o_cost, joint_plans, joint_stats, collision)
+
+
+def _hands(task: m.Task, form: str, orientations, rotations, hand_rows: list[HandRow]
+           ) -> tuple[list[GroupPlan], dict[str, ArmPlan], float]:
+    """The hands' paths: one position QP per arm group, with the hand rows so far."""
+    groups: list[GroupPlan] = []
+    for arms in arm_groups(task, [r.arms for r in hand_rows if len(r.arms) > 1]):
+        try:
+            groups.append(plan_group(task, arms, form, rotations, hand_rows))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:
@@ -145,36 +240,34 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
             samples = Trajectory(t_samples, p, v, a, q_s, w_s, dw_s)
             arms[name] = ArmPlan(name, knots, samples, u)
             cost += task.control_weight * float(np.sum(u * u))
-    arms = {name: arms[name] for name in task.arms}  # the task's order
-    items = _reports(task, groups, arms, orientations, rotations)
-    stats = [g.stats for g in groups]
-    status = next((s.status for s in stats if s.status != "solved"), "solved")
-    solver = SolverReport(
-        status=status,
-        iterations=sum(s.iterations for s in stats),
-        seconds=sum(s.seconds for s in stats),
-        build_seconds=sum(s.build_seconds for s in stats),
-        form=form,
-        solves=sum(s.solves for s in stats),
-        polished=sum(s.polished for s in stats),
-        variables=sum(s.variables for s in stats),
-        equalities=sum(s.equalities for s in stats),
-        inequalities=sum(s.inequalities for s in stats),
-        groups=[g.arms for g in groups],
-    )
-    o_cost = 0.0
-    for o in orientations.values():
-        ctrl = o.a if o.order == 2 else o.w
-        o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
-    joint_plans, joint_stats = None, None
-    if joints:
-        joint_plans, joint_stats = _plan_joints(task, tl, arms, starts or {}, set(fixed_starts))
-    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
-                orientations, orientation, o_cost, joint_plans, joint_stats)
+    return groups, {name: arms[name] for name in task.arms}, cost  # the task's order
+
+
+def collision_report(scene: SceneClearance, joints: dict[str, JointTrajectory], dt: float,
+                     rounds: int) -> CollisionReport:
+    """The closest pairs of the planned joints at every sample (:class:`CollisionReport`)."""
+    q = {name: jt.q for name, jt in joints.items()}
+    sw = scene.sweep(q)
+    pairs = scene.model.pairs
+    if not len(pairs):
+        return CollisionReport(float("inf"), ("", ""), 0.0, scene.clearance, 0.0, {}, rounds, 0)
+    per_arm = {}
+    for arm in joints:
+        cols = [k for k, p in enumerate(pairs) if f"arm '{arm}'" in p.a or f"arm '{arm}'" in p.b
+                or f"(arm '{arm}')" in p.a or f"(arm '{arm}')" in p.b]
+        if not cols:
+            continue
+        sub = sw.distances[:, cols]
+        s, c = np.unravel_index(int(np.argmin(sub)), sub.shape)
+        p = pairs[cols[c]]
+        per_arm[arm] = (float(sub[s, c]), (p.a, p.b), float(s * dt))
+    bound = between_samples(scene.model, q, dt)
+    return CollisionReport(float(sw.minimum), (sw.pair.a, sw.pair.b), float(sw.sample * dt),
+                           scene.clearance_of((sw.pair.a, sw.pair.b)), bound, per_arm, rounds, len(pairs))
 
 
 def _plan_joints(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray],
-                 fixed: set[str]) -> tuple[dict[str, JointTrajectory], JointPlanStats]:
+                 fixed: set[str], scene: SceneClearance | None) -> tuple[dict[str, JointTrajectory], JointPlanStats]:
     """The joint stage (:func:`fondue_cli.planning.joints.plan_joints`) on the hand paths."""
     paths, seeds = {}, {}
     for name, ap in arms.items():
@@ -184,10 +277,7 @@ def _plan_joints(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: d
         paths[name] = (model, HandPath(tl.dt, tl.D, s.position, quat.to_matrix(s.orientation),
                                        s.velocity, s.angular_velocity, tl.order))
         seeds[name] = np.asarray(starts.get(name, READY_Q), float)
-    try:
-        return plan_joints(paths, seeds, fixed_start=fixed, posture=seeds)
-    except JointPlanError as err:
-        raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
+    return plan_joints(paths, seeds, fixed_start=fixed, posture=seeds, clearance=scene, d_min=0.0)
 
 
 def joint_diagnostics(task: m.Task, err: JointPlanError) -> list[Diagnostic]:

@@ -29,7 +29,7 @@ from fondue_cli.lqt.problem import Layout, LQTProblem, Rows
 from fondue_cli.lqt.qp import QP, QPResult, solve
 from fondue_cli.lqt.sparse_qp import build_sparse, dynamics_rows, variable_scale
 from fondue_cli.lqt.systems import integrator
-from fondue_cli.planning.constraints import Block, Compiler, Item, separation_rows
+from fondue_cli.planning.constraints import Block, Compiler, HandRow, Item, separation_rows
 from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.upsample import upsample
 from fondue_cli.task import model as m
@@ -106,8 +106,9 @@ def timeline(task: m.Task) -> Timeline:
     return Timeline(K=task.K, D=task.D, dt=task.dt, order=task.order)
 
 
-def arm_groups(task: m.Task) -> list[list[str]]:
-    """Arms coupled by a constraint (meet, linear over several arms) plan together."""
+def arm_groups(task: m.Task, couplings: list[tuple[str, ...]] = ()) -> list[list[str]]:
+    """Arms coupled by a constraint (meet, linear over several arms) or by ``couplings``
+    (the arms of a hand-path row between two arms) plan together."""
     parent = {a: a for a in task.arms}
 
     def root(a: str) -> str:
@@ -116,8 +117,7 @@ def arm_groups(task: m.Task) -> list[list[str]]:
             a = parent[a]
         return a
 
-    for c in task.constraints:
-        arms = c.arms
+    for arms in [c.arms for c in task.constraints] + [tuple(x) for x in couplings]:
         for other in arms[1:]:
             parent[root(other)] = root(arms[0])
     groups: dict[str, list[str]] = {}
@@ -127,12 +127,15 @@ def arm_groups(task: m.Task) -> list[list[str]]:
 
 
 def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
-               rotations: dict[str, np.ndarray] | None = None) -> GroupPlan:
+               rotations: dict[str, np.ndarray] | None = None,
+               hand_rows: list[HandRow] | None = None) -> GroupPlan:
     """Solve the position QP of one arm group (with keep_out by sequential convex steps).
 
     ``rotations``: per arm the planned orientation R_s (N, 3, 3) at the control samples,
     needed by a ``keep_out`` on a point of the hand (x_s = p_s + R_s o: affine in p_s once
-    the orientation is planned, so the same tangent planes apply).
+    the orientation is planned, so the same tangent planes apply). ``hand_rows``: linear
+    rows on the hands' positions (the clearances the joints could not keep, linearised);
+    those of this group's arms are added.
     """
     if form not in FORMS:
         raise ValueError(f"unknown QP form {form!r}")
@@ -154,6 +157,9 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
             continue  # orientation is planned separately
         else:
             fixed += comp.constraint(c)
+    mine = [r for r in (hand_rows or []) if set(r.arms) <= set(arms)]
+    if mine:
+        fixed += comp.hand_rows(mine)
     build = time.perf_counter() - t0
     stats = SolverStats()
     x0 = np.array([_start_state(task.arms[a], task.order) for a in arms])

@@ -235,6 +235,41 @@ class Sweep:
     shape_pairs: int
 
 
+@dataclass(frozen=True)
+class Piece:
+    """One convex shape of a body: ``kind`` (capsule, box, cylinder; a sphere is a capsule
+    of zero length) fixed to joint ``joint`` (1..7) of ``arm``, or to the world (arm None,
+    joint 0), with axes ``R`` and centre ``p`` in that frame; ``radius`` (capsule,
+    cylinder), ``half`` (box half sizes; cylinder (r, r, h/2); capsule (0, 0, L/2)).
+
+    Its support function, the largest ``u · x`` over its points x for a direction u in the
+    same frame (:meth:`support`)::
+
+        capsule   u · p + (L/2) |u · z| + r
+        box       u · p + Σᵢ hᵢ |u · Rᵢ|
+        cylinder  u · p + (h/2) |u · z| + r √(1 − (u · z)²)      (z = R's third column)
+    """
+
+    kind: str
+    arm: str | None
+    joint: int
+    R: np.ndarray
+    p: np.ndarray
+    radius: float
+    half: np.ndarray
+
+    def support(self, u: np.ndarray) -> np.ndarray:
+        """``max_{x ∈ piece} u · x`` for directions u (..., 3) in the piece's frame."""
+        u = np.asarray(u, float)
+        base = u @ self.p
+        if self.kind == "box":
+            return base + np.abs(u @ self.R) @ self.half
+        z = u @ self.R[:, 2]
+        if self.kind == "capsule":
+            return base + self.half[2] * np.abs(z) + self.radius
+        return base + self.half[2] * np.abs(z) + self.radius * np.sqrt(np.maximum(0.0, 1.0 - z * z))
+
+
 # ---------------------------------------------------------------------- internals
 
 
@@ -582,6 +617,28 @@ class CollisionModel:
         self._request.epa_tolerance = TOLERANCE
         self._request.gjk_max_iterations = 256
         self._request.epa_max_iterations = 256
+
+    def pieces(self, body: str) -> list[Piece]:
+        """The convex shapes of a body, each in the frame it is fixed to (:class:`Piece`)."""
+        if body not in self.bodies:
+            raise ValueError(f"no body {body!r} (bodies: {', '.join(self.bodies)})")
+        i = self.bodies.index(body)
+        out = []
+        kinds = {_CAPSULE: "capsule", _BOX: "box", _CYLINDER: "cylinder"}
+        for p in self._pieces:
+            if p.body != i:
+                continue
+            if p.anchor == 0:
+                arm, joint = None, 0
+            else:
+                k, j = divmod(p.anchor - 1, 7)
+                arm, joint = self.arms[k], j + 1
+            out.append(Piece(kinds[p.kind], arm, joint, p.R.copy(), p.p.copy(), p.radius, p.half.copy()))
+        return out
+
+    def tool_placement(self, arm: str) -> pin.SE3:
+        """The tool frame in the frame of the arm's joint 7."""
+        return pin.SE3(self._tool[arm])
 
     # ------------------------------------------------------------------ one configuration
 
