@@ -611,15 +611,19 @@ def _starts(a: _Arm, seed: np.ndarray, fixed: bool):
         yield
         return
     tried = 0
+    failure: JointPlanError | None = None
     for q0 in _start_candidates(a, seed):
         try:
             _rollout(a, q0)
-        except JointPlanError:
+        except JointPlanError as err:
+            failure = failure or err
             continue
         tried += 1
         yield
         if tried >= MAX_STARTS:
             return
+    if not tried and failure is not None:
+        raise failure  # every start's roll-out failed: where the first one did
 
 
 #: Pairs closer than d_min + this get linearised rows (m).
@@ -675,6 +679,23 @@ def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str,
                 raise first from None
     stats.seconds = time.perf_counter() - t0
     return out, stats
+
+
+def roll_out(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str, np.ndarray], *,
+             fixed_start: set[str] | frozenset[str] = frozenset()) -> dict[str, np.ndarray]:
+    """Joints (N, 7) per arm that follow the hand paths exactly, by the roll-out alone (no
+    SQP): enough to measure what the elbow cannot change — the distances between bodies
+    that the hands carry, which depend on the hands' poses only."""
+    out = {}
+    for name, (model, path) in paths.items():
+        a = _Arm(name, model, path)
+        if next(_starts(a, np.asarray(starts[name], float), name in fixed_start), "none") == "none":
+            raise JointPlanError("unreachable", name, 0.0,
+                                 f"arm '{name}': no configuration within the joint limits reaches the start "
+                                 "pose and follows the path from it")
+        a.null_vectors()
+        out[name] = a.samples()[0]
+    return out
 
 
 def _solve(arms: list[_Arm], fixed: set[str], clearance: ClearanceModel | None, d_min: float,

@@ -29,7 +29,8 @@ from fondue_cli.planning.clearance import SceneClearance, between_samples, objec
     task_clearance
 from fondue_cli.planning.constraints import HandRow
 from fondue_cli.planning.hand_clearance import clearance_rows, hand_rotations
-from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints
+from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints, \
+    roll_out
 from fondue_cli.planning.upsample import knot_velocity, upsample
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.panda import READY_Q
@@ -165,19 +166,23 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
         joint_plans, joint_stats = None, None
         if not joints:
             break
+        tl = groups[0].timeline
         try:
-            joint_plans, joint_stats = _plan_joints(task, groups[0].timeline, arms, starts or {},
-                                                    set(fixed_starts), scene)
+            paths, seeds = _hand_paths(task, tl, arms, starts or {})
+            if scene is not None and rounds < HAND_ROUNDS:
+                # what the hands carry, against the scene and each other: the elbows cannot
+                # change those distances, only the hands' path can
+                new = clearance_rows(task, scene, roll_out(paths, seeds, fixed_start=set(fixed_starts)),
+                                     {n: ap.samples.position for n, ap in arms.items()}, hand_rotations(arms))
+                if new:
+                    hand_rows += new
+                    rounds += 1
+                    continue
+            joint_plans, joint_stats = plan_joints(paths, seeds, fixed_start=set(fixed_starts), posture=seeds,
+                                                   clearance=scene, d_min=0.0)
             break
         except JointPlanError as err:
-            new = []
-            if err.kind == "clearance" and err.detail.get("q"):
-                new = clearance_rows(task, scene, err.detail["q"],
-                                     {n: ap.samples.position for n, ap in arms.items()}, hand_rotations(arms))
-            if not new or rounds >= HAND_ROUNDS:
-                raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
-            hand_rows += new
-            rounds += 1
+            raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
     tl = groups[0].timeline
     items = _reports(task, groups, arms, orientations, rotations)
     stats = [g.stats for g in groups]
@@ -266,9 +271,9 @@ def collision_report(scene: SceneClearance, joints: dict[str, JointTrajectory], 
                            scene.clearance_of((sw.pair.a, sw.pair.b)), bound, per_arm, rounds, len(pairs))
 
 
-def _plan_joints(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray],
-                 fixed: set[str], scene: SceneClearance | None) -> tuple[dict[str, JointTrajectory], JointPlanStats]:
-    """The joint stage (:func:`fondue_cli.planning.joints.plan_joints`) on the hand paths."""
+def _hand_paths(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray]
+                ) -> tuple[dict[str, tuple[PandaModel, HandPath]], dict[str, np.ndarray]]:
+    """The joint stage's inputs: each arm's model and planned hand path, and its seed."""
     paths, seeds = {}, {}
     for name, ap in arms.items():
         arm = task.arms[name]
@@ -277,14 +282,19 @@ def _plan_joints(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: d
         paths[name] = (model, HandPath(tl.dt, tl.D, s.position, quat.to_matrix(s.orientation),
                                        s.velocity, s.angular_velocity, tl.order))
         seeds[name] = np.asarray(starts.get(name, READY_Q), float)
-    return plan_joints(paths, seeds, fixed_start=fixed, posture=seeds, clearance=scene, d_min=0.0)
+    return paths, seeds
 
 
-def joint_diagnostics(task: m.Task, err: JointPlanError) -> list[Diagnostic]:
+def joint_diagnostics(task: m.Task, err: JointPlanError, then: JointPlanError | None = None) -> list[Diagnostic]:
     """Why the arm cannot follow the planned path, at the task item nearest in time (the
-    goal, a via, an approach ... that puts the hand where the arm cannot follow)."""
+    goal, a via, an approach ... that puts the hand where the arm cannot follow); ``then``:
+    what went wrong with the hands' path moved away from it, when that is something else."""
     near = _nearest_item(task, err.arm, err.t)
-    out = [Diagnostic(err.message, None, _JOINT_HINTS.get(err.kind), task.file)]
+    hint = _JOINT_HINTS.get(err.kind)
+    if then is not None and then is not err:
+        hint = (f"moving the hands' path to keep clear was tried: then {then.message}"
+                + (f"; {hint}" if hint else ""))
+    out = [Diagnostic(err.message, None, hint, task.file)]
     if near is not None:
         label, mark = near
         out.append(Diagnostic(f"nearest target in time: {label}", mark, None, task.file))
@@ -292,6 +302,8 @@ def joint_diagnostics(task: m.Task, err: JointPlanError) -> list[Diagnostic]:
 
 
 _JOINT_HINTS = {
+    "clearance": "move the object or the targets apart, or give the pair a smaller clearance "
+                 "(planner.clearance, or the object's own clearance:)",
     "unreachable": "move the targets closer to the arm's base, or the base closer",
     "limits": "change the orientation asked of the hand there, or move the target",
     "speed": "make the task's duration longer",

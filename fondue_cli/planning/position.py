@@ -18,6 +18,7 @@ the sphere, so every step's plan keeps out) — until the plan moves less than
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -263,7 +264,25 @@ def _solve(sysm, L: Layout, blocks: list[Block], x0: np.ndarray, form: str, stat
     stats.add(res, build, f.qp.n, f.qp.A_eq.shape[0], f.qp.G.shape[0])
     if not res.ok:
         return None, res
-    return f.z(res.z), None
+    z = f.z(res.z)
+    worst = residual(blocks, z)
+    if worst > RESIDUAL_TOLERANCE:  # an answer that misses its rows is no plan, whatever the status
+        return None, dataclasses.replace(res, status="inaccurate" if res.status == "solved" else res.status)
+    return z, None
+
+
+#: Largest row residual (m, m/s) a solver's answer may have to count as a plan.
+RESIDUAL_TOLERANCE = 1e-6
+
+
+def residual(blocks: list[Block], z: np.ndarray) -> float:
+    """The largest violation of the blocks' rows at z: |C z − b| (equalities), (C z − b)₊."""
+    worst = 0.0
+    for b in blocks:
+        r = b.rows.C @ z - b.rows.b
+        if r.size:
+            worst = max(worst, float(np.max(np.abs(r))) if b.sense == "eq" else float(np.max(r)))
+    return worst
 
 
 def violation(sysm, L: Layout, blocks: list[Block]) -> float:
@@ -295,7 +314,10 @@ def violation(sysm, L: Layout, blocks: list[Block]) -> float:
     h = np.concatenate([le.b, np.zeros(2 * m_e + m_l)])
     nv = n + 2 * m_e + m_l
     q = np.concatenate([np.zeros(n), np.ones(2 * m_e + m_l)])
-    res = solve(QP(P=sp.csc_matrix((nv, nv)), q=q, A_eq=A_eq, b_eq=b_eq, G=G, h=h), polish=False)
+    lp = QP(P=sp.csc_matrix((nv, nv)), q=q, A_eq=A_eq, b_eq=b_eq, G=G, h=h)
+    res = solve(lp, polish=False)
+    if not res.ok:  # Clarabel's own settings (static regularisation on) are surer on LPs
+        res = solve(lp, polish=False, defaults=True)
     if not res.ok:
         return float("inf")
     return float(max(0.0, q @ res.z))
