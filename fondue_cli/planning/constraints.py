@@ -127,19 +127,24 @@ class Compiler:
         return out
 
     def hand_rows(self, rows: list[HandRow]) -> list[Block]:
-        """The blocks of :class:`HandRow` s (one block per item, a row per sample)."""
+        """The blocks of :class:`HandRow` s (one block per item, a row per HandRow):
+        ``Σ_arm g · p_arm(s) ≥ rhs`` with p(s) the sample's position rows (:func:`sample_rows`),
+        all rows of an item and arm built at once."""
         by_item: dict[Item, list[HandRow]] = {}
         for r in rows:
             by_item.setdefault(r.item, []).append(r)
         out = []
         for item, rs in by_item.items():
             C = None
-            for r in rs:
-                row = None
-                for arm, g in r.gradients:
-                    part = per_sample_rows(self._S(arm, np.array([r.s]), "position"), np.asarray(g)[None])
-                    row = part if row is None else row + part
-                C = row if C is None else sp.vstack([C, row])
+            for arm in dict.fromkeys(a for r in rs for a in r.arms):
+                mine = [(i, r.s, g) for i, r in enumerate(rs) for a, g in r.gradients if a == arm]
+                idx = np.array([i for i, _, _ in mine])
+                S = self._S(arm, np.array([s for _, s, _ in mine]), "position")
+                part = per_sample_rows(S, np.array([g for _, _, g in mine]))
+                # place each row at its HandRow's index
+                P = sp.csr_matrix((np.ones(len(idx)), (idx, np.arange(len(idx)))), shape=(len(rs), len(idx)))
+                part = P @ part
+                C = part if C is None else C + part
             b = np.array([r.rhs for r in rs])
             out.append(self._block(item, "ge", C, b, np.array([r.s for r in rs]) * self.tl.dt))
         return out

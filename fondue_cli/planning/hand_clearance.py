@@ -1,31 +1,30 @@
 """Rows that move the hands' path where the joints alone cannot keep a pair clear.
 
-The joint stage (:mod:`.joints`) moves the elbows, not the hands. When it reports pairs
-closer than their clearance, the hands' QP gets rows on the hands' positions at the
-samples around each such run, of one of two kinds:
+The joint stage (:mod:`.joints`) moves the elbows, not the hands, and what the last joints
+carry — link6, link7, the hand, the fingers and what they hold — hardly moves with the
+elbow: for a pair of those against a fixed obstacle or against the other arm's, only the
+hands' path can make room. So before the joint SQP, the roll-out's joints (any joints that
+put the hands on their path) are checked for such pairs, and every run of samples where one
+is closer than its clearance gives the hands' QP a row per knot: for a direction u ::
 
-* **a body fixed to the hand against a fixed obstacle** (the hand, the fingers, link7, a
-  held object against an object or the table): with the orientation planned, the body at
-  sample s is its shape in the tool frame moved to (p_s, R_s), and for a direction u the
-  half-space ::
+    u · p_a,s − u · p_b,s ≥ c + h_{A(s)}(−u) + h_{B(s)}(u) + u · (p⁰_a,s − p⁰_b,s)
 
-      u · p_s ≥ c + h_O(u) + max_i h_{B_i}(−R_sᵀ u)
+with h the support functions (:class:`~fondue_cli.robot.collision.Piece`) of the bodies
+where the current joints put them, p⁰ the hands' current positions, and b's terms a
+constant (p_b = 0) for a fixed obstacle. Moving the hand by δp at fixed orientation moves
+the bodies it carries by δp, so a path meeting the row keeps the two bodies apart by c
+across a plane of normal u — exactly for the bodies on joint 7, to within the last
+joint's turn for link6 — for any convex shapes (keep_out's tangent planes,
+:meth:`fondue_cli.planning.constraints.Compiler.keep_out`, generalised). u is shared over a
+run and over every pair of the same two carriers (a hand and an object, or the two hands):
+the mean of their witness normals, or for a path through the middle (normals that cancel)
+the direction across the relative path closest to up — one side to pass on. Their rows
+share the left-hand side, so one row per knot carries the largest right-hand side.
 
-  (h the support functions: h_O of the obstacle's shapes in the world, h_{B_i} of the
-  body's shapes in the tool frame, :class:`~fondue_cli.robot.collision.Piece`) holds
-  exactly when a plane with normal u separates the body from the obstacle by c — so any
-  path meeting the rows keeps that clearance there, whatever u (the keep_out construction
-  of :meth:`fondue_cli.planning.constraints.Compiler.keep_out`, for any convex shapes). u is
-  shared over a run: the mean of the witness normals (obstacle to body) over it, or, for a
-  path through the middle (normals that cancel), the direction across the path closest to
-  up — one normal per run, as keep_out's, so that the path passes on one side;
-* **two bodies fixed to two hands** (the hands of two arms, what they hold): the same with
-  both positions, ``u · (p_a,s − p_b,s) ≥ c + h_{A}(−R_a,sᵀ u) + h_{B}(R_b,sᵀ u)``
-  (separation of the two arms' tools, for their real shapes);
-* **any other pair** (a forearm, an elbow): no row — moving the hand would move such a
-  link only through the joints, to first order, and a linearised row pulls the path far
-  off where the link is deep in the obstacle. The elbow's self-motion is what clears them;
-  when it cannot, the plan is refused naming the two bodies, the time and the nearest target.
+Any other pair (a forearm, an elbow) gets no row: the hand moves such a link only through
+the joints, and a linearised row pulls the path far off where the link is deep in the
+obstacle. The elbow's self-motion clears those; when it cannot, the plan is refused naming
+the two bodies, the time and the nearest target.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ import numpy as np
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning.clearance import SceneClearance
 from fondue_cli.planning.constraints import HandRow, Item
-from fondue_cli.robot.collision import Piece
+from fondue_cli.robot.batch import BatchKinematics
 from fondue_cli.task import model as m
 
 #: A row asks for this much more than the clearance (m).
@@ -75,6 +74,7 @@ def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray]
     margins = sw.distances - scene.pair_clearance[None, :]
     N = margins.shape[0]
     D = task.D
+    frames = {arm: BatchKinematics(mdl).placements(q[arm]) for arm, mdl in model.arm_models.items()}
     groups: dict[tuple, list[tuple[int, tuple]]] = {}
     for k in np.flatnonzero(margins.min(0) < 0.0):
         pair = model.pairs[k]
@@ -100,8 +100,8 @@ def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray]
             u = _run_normal(scene, q, run, members, positions)
             # the members' rows share their left-hand side u · (p_a − p_b): the largest
             # right-hand side per sample is the one row that holds them all
-            rhs = np.array([_support_rhs(model, rigid, u, float(scene.pair_clearance[k]), samples, rotations)
-                            for k, rigid in members])
+            rhs = np.array([_support_rhs(model, rigid, u, float(scene.pair_clearance[k]), samples, frames,
+                                         positions) for k, rigid in members])
             worst = int(np.argmax(rhs.max(1)))  # the member that asks most: the item named
             k, rigid = members[worst]
             item = clearance_item(task, (model.pairs[k].a, model.pairs[k].b))
@@ -127,14 +127,20 @@ def _at_knots(item: Item, terms, samples: np.ndarray, rhs: np.ndarray, D: int) -
     return out
 
 
+#: The joints whose bodies move (almost) with the hand: joint 7 carries link7, the hand,
+#: the fingers and what they hold (rigidly), joint 6 link6 (rigid but for the last joint's
+#: turn, which the check at every sample of the next round sees).
+HAND_JOINTS = {6, 7}
+
+
 def _carrier(model, name: str) -> str | None:
-    """The arm whose last joint carries every shape of the body (None: fixed in the world;
-    "" : anything else)."""
+    """The arm whose last joints carry every shape of the body (None: fixed in the world;
+    "": anything else)."""
     pieces = model.pieces(name)
     arms = {p.arm for p in pieces}
     if arms == {None}:
         return None
-    if len(arms) == 1 and {p.joint for p in pieces} == {7}:
+    if len(arms) == 1 and {p.joint for p in pieces} <= HAND_JOINTS:
         return next(iter(arms))
     return ""
 
@@ -177,30 +183,46 @@ def _run_normal(scene: SceneClearance, q: dict[str, np.ndarray], run: np.ndarray
     return u / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
 
 
-def _tool_pieces(model, arm: str, body: str) -> list[Piece]:
-    """A carried body's shapes in its arm's tool frame."""
-    tool = model.tool_placement(arm)  # in joint 7
-    Rt, pt = tool.rotation.T, -tool.rotation.T @ tool.translation  # joint 7 in the tool frame
-    return [dataclasses.replace(x, R=Rt @ x.R, p=Rt @ x.p + pt) for x in model.pieces(body)]
+def _world_support(model, arm: str | None, body: str, v: np.ndarray, frames) -> np.ndarray:
+    """``max_{x ∈ body(s)} v_s · x`` per sample: the body where the joint plan puts it
+    (``frames``: per arm the joint placements of the samples) or fixed; v (n, 3) or (3,)."""
+    out = None
+    for x in model.pieces(body):
+        if x.arm is None:
+            h = x.support(v)
+        else:
+            X = frames[x.arm]
+            Rj, pj = X.R[:, x.joint - 1], X.p[:, x.joint - 1]  # (n, 3, 3), (n, 3)
+            # the piece in the world is the joint's frame times the piece's pose in it:
+            # support_world(v) = v · p_j + support_joint(R_jᵀ v)
+            vw = np.broadcast_to(v, pj.shape)
+            h = np.einsum("ni,ni->n", vw, pj) + x.support(np.einsum("nji,nj->ni", Rj, vw))
+        out = h if out is None else np.maximum(out, h)
+    return out
 
 
-def _support_rhs(model, rigid, u: np.ndarray, c: float, samples: np.ndarray,
-                 rotations: dict[str, np.ndarray]) -> np.ndarray:
+def _support_rhs(model, rigid, u: np.ndarray, c: float, samples: np.ndarray, frames, positions) -> np.ndarray:
     """The right-hand sides of a plane of normal u keeping c between the bodies (module
-    docstring), per sample::
+    docstring), per sample, with the bodies where the current joints put them::
 
-        u · p_a,s − u · p_b,s ≥ c + margin + max_i h_{A_i}(−R_a,sᵀ u) + max_j h_{B_j}(R_b,sᵀ u)
+        u · p_a,s − u · p_b,s ≥ c + margin + h_{A(s)}(−u) + h_{B(s)}(u) + u · (p⁰_a,s − p⁰_b,s)
 
-    with b's term constant (h_B(u) in the world) when b is fixed (p_b = 0)."""
+    (p⁰ the current hand positions; b fixed: p_b = 0 and h_B constant): moving the hand by
+    δp moves the bodies it carries by δp, so that the plane then separates them by c."""
     (arm_a, body_a), (arm_b, body_b) = rigid
-    A = _tool_pieces(model, arm_a, body_a)
-    h_a = np.max([x.support(-np.einsum("nji,j->ni", rotations[arm_a][samples], u)) for x in A], axis=0)
-    if arm_b is None:
-        h_b = np.full(len(samples), max(float(x.support(u)) for x in model.pieces(body_b)))
-    else:
-        B = _tool_pieces(model, arm_b, body_b)
-        h_b = np.max([x.support(np.einsum("nji,j->ni", rotations[arm_b][samples], u)) for x in B], axis=0)
-    return c + ROW_MARGIN + h_a + h_b
+    sub = {arm: _Frames(f.R[samples], f.p[samples]) for arm, f in frames.items()}
+    h_a = _world_support(model, arm_a, body_a, -u, sub)
+    h_b = _world_support(model, arm_b, body_b, u, sub)
+    rhs = c + ROW_MARGIN + h_a + h_b + positions[arm_a][samples] @ u
+    if arm_b is not None:
+        rhs = rhs - positions[arm_b][samples] @ u
+    return rhs
+
+
+@dataclasses.dataclass(frozen=True)
+class _Frames:
+    R: np.ndarray
+    p: np.ndarray
 
 
 def hand_rotations(arms) -> dict[str, np.ndarray]:
