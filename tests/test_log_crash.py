@@ -29,14 +29,15 @@ def _start(log: Path, *extra: str) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def _fed_until(proc: subprocess.Popen, n: int) -> tuple[int, int | None]:
-    """Read the run's progress until it has fed n samples; -> (fed, writer pid)."""
+def _fed_until(proc: subprocess.Popen, n: int, sent: bool = False) -> tuple[int, int | None]:
+    """Read the run's progress until it has fed n samples; -> (fed, writer pid), or with
+    ``sent`` (sent, writer pid): the samples already wholly in the writer's pipe then."""
     writer = None
     for line in proc.stdout:
         if line.startswith("writer "):
             writer = int(line.split()[1])
         if line.startswith("fed ") and int(line.split()[1]) >= n:
-            return int(line.split()[1]), writer
+            return int(line.split()[3 if sent else 1]), writer
     pytest.fail(f"the run ended before feeding {n} samples (exit {proc.wait()})")
 
 
@@ -136,7 +137,7 @@ def test_rerun_needs_recover_and_view_rrd_recovers(killed, run_cli, tmp_path):
 
 def test_killing_only_the_run_lets_the_writer_close_the_log(tmp_path, run_cli):
     proc = _start(tmp_path / "run.mcap", "--background")
-    fed, writer = _fed_until(proc, 3000)
+    sent, writer = _fed_until(proc, 3000, sent=True)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(30)
     _wait_gone(writer)
@@ -147,6 +148,8 @@ def test_killing_only_the_run_lets_the_writer_close_the_log(tmp_path, run_cli):
     info = read_info(part)
     assert info.complete and not info.truncated
     assert info.metadata[ch.META_SUMMARY]["ended"].startswith("aborted")
-    assert info.metadata[ch.META_SUMMARY]["samples"] >= fed - 200  # all it received, minus the pipe
+    # everything that reached the pipe is written (what was still queued in the killed process
+    # is lost: how much depends on the machine's load, not on the writer)
+    assert info.metadata[ch.META_SUMMARY]["samples"] >= sent > 0
     r = run_cli("log", "inspect", str(part))
     assert r.code == 0 and "ended: aborted" in r.out

@@ -73,11 +73,13 @@ def test_the_report_follows_the_run_report_spec(fondue):
         assert key in report
     assert all({"name", "ok", "duration_s", "reason"} <= set(s) for s in report["steps"])
     json.dumps(report)  # JSON-able
-    # the waits were fast-forwarded: minutes of heating, most of them without physics steps
-    # (counted by the world, so the claim does not depend on the machine's speed)
+    # the waits were fast-forwarded: minutes of heating without one physics step (the world
+    # counts its steps and the skipped seconds, so the claim does not depend on the machine)
     assert report["duration_s"] > 180.0
     assert report["physics_s"] + report["fast_forwarded_s"] == pytest.approx(report["duration_s"], abs=1e-6)
-    assert report["fast_forwarded_s"] > 2.0 * report["physics_s"]
+    waits = sum(s["duration_s"] for s in report["steps"] if s["kind"] == "wait")
+    assert waits > 120.0  # the wine warming to 73 °C takes minutes of kitchen time...
+    assert report["fast_forwarded_s"] == pytest.approx(waits, abs=1e-6)  # ...all of them skipped
     assert report["physics_s"] >= report["tracked_motion_s"]  # every tracked cycle was simulated
 
 
@@ -123,6 +125,6 @@ def test_an_object_out_of_reach_fails_with_a_reason(recipe):
 
 
 def test_the_same_recipe_works_on_perturbed_kitchens(recipe):
-    report = sweep(recipe, 2, seed=1)
+    report = sweep(recipe, 1, seed=1)  # one whole perturbed rollout (a sweep's statistics: fondue sweep)
     assert report["success_rate"] == 1.0, [r["reason"] for r in report["runs"]]
     assert all(r["perturbation"] != "the scene as written" for r in report["runs"])

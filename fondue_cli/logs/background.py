@@ -49,6 +49,9 @@ class BackgroundLogWriter:
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
+        #: samples whose write_samples call is wholly in the pipe: the writer process receives
+        #: them even if this process dies now (a pipe's buffer outlives its writer)
+        self.sent_samples = 0
         # Open synchronously: the log exists (with the run's inputs) before the run moves, and
         # a bad path fails here. Takes the writer's start-up time (~0.5 s), before any motion.
         try:
@@ -84,6 +87,9 @@ class BackgroundLogWriter:
                 _send(self._proc.stdin, item)
             except (OSError, ValueError, pickle.PicklingError) as err:  # the writer died
                 self._error = self._error or f"the log writer process stopped: {err}"
+            else:
+                if item[0] == "write_samples":
+                    self.sent_samples += len(item[1][0].t)
 
     def _call(self, name: str, *args, **kwargs) -> None:
         if self._closed:

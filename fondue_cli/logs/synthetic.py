@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(ahead)
             w.write_samples(chunk)
             fed += len(chunk)
-            print(f"fed {fed}", flush=True)
+            print(f"fed {fed} sent {getattr(w, 'sent_samples', fed)}", flush=True)
         w.step_finished(r * period + float(run.t[-1]), f"motion{r}", True)
     print(f"closed {w.close()}", flush=True)
     return 0
