@@ -4,12 +4,17 @@ Every stage that reads user input collects *all* its mistakes in a :class:`Diagn
 and raises one :class:`FondueError` carrying them, so that a user fixes a task file in one
 round instead of one error per run. The CLI prints them and exits non-zero; nothing the
 user did wrong ever ends in a traceback.
+
+:class:`FondueError` is the user-facing branch of fondue's exceptions
+(:mod:`fondue_cli.exceptions`, root :class:`~fondue_cli.exceptions.FondueException`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Iterable
+
+from fondue_cli.exceptions import FondueException
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,7 @@ class Diagnostic:
         return text
 
 
-class FondueError(Exception):
+class FondueError(FondueException):
     """An error the user can act on. ``exit_code`` is what the CLI returns.
 
     Exit codes: 2 = bad input (task file, options), 3 = infeasible plan,

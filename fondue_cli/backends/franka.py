@@ -284,7 +284,7 @@ class FrankaBackend:
         self.q_hi = np.asarray(panda.Q_MAX, float) - margin
 
     def _connect(self, probe_timeout: float) -> None:
-        from .fci.client import ProbeError, probe
+        from .fci.client import HandshakeError, probe
 
         fr = _pylibfranka()
         rt = fr.RealtimeConfig.kEnforce if self.realtime == "enforce" else fr.RealtimeConfig.kIgnore
@@ -292,7 +292,7 @@ class FrankaBackend:
             who = f"arm '{a.name}' ({a.address})"
             try:
                 p = probe(a.address, timeout=probe_timeout)
-            except ProbeError as e:
+            except HandshakeError as e:
                 raise FondueError(f"{who}: {e.message}", exit_code=1) from None
             a.server_version = p.server_version
             if not p.compatible:

@@ -24,6 +24,7 @@ import click  # noqa: E402
 import numpy as np  # noqa: E402
 
 from fondue_cli.errors import FondueError  # noqa: E402
+from fondue_cli.exceptions import HandshakeError  # noqa: E402
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skipped"
 
@@ -73,7 +74,7 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
 
 def _robot_section(name: str, address: str, realtime: str, recover: bool, motion: bool,
                    ) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    from fondue_cli.backends.fci.client import ProbeError, probe
+    from fondue_cli.backends.fci.client import probe
     from fondue_cli.backends.fci import protocol as P
     from fondue_cli.robot import panda
 
@@ -82,7 +83,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     who = f"{name} ({address})"
     try:
         p = probe(address)
-    except ProbeError as e:
+    except HandshakeError as e:
         checks.append(_item(f"{who}: FCI handshake ({e.step})", FAIL, e.message))
         return out, checks
     out["server_protocol"] = p.server_version

@@ -29,11 +29,11 @@ import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.geometry import sphere
-from fondue_cli.planning.orientation import (
+from fondue_cli.planning.orientation_qp import (
     ArmOrientation,
+    LinearisedSystem,
     OrientationProblem,
-    _knot_rates,
-    _LinearisedSystem,
+    knot_rates,
 )
 
 
@@ -70,7 +70,7 @@ def plan_mpc(p: OrientationProblem) -> ArmOrientation:
             w_goal = None if p.w_goal is None else transport_angular_velocity(p.w_goal, p.q_goal, q[t])
             sub = OrientationProblem(p.order, h, n, q[t], w_t, p.q_goal, w_goal, vias)
             # the linearisation at the constant trajectory q_t is the LQT in q_t's tangent space
-            _, w, a = _LinearisedSystem(sub).solve(np.tile(q[t], (n, 1)))
+            _, w, a = LinearisedSystem(sub).solve(np.tile(q[t], (n, 1)))
             a_prev = a
         if p.order == 2:
             w_all[t] = w_t
@@ -84,5 +84,5 @@ def plan_mpc(p: OrientationProblem) -> ArmOrientation:
     if p.order == 2:
         w_all[K - 1] = w_t
     q = quat.make_continuous(q)
-    w_k, a_k = _knot_rates(p, w_all, a_all)
+    w_k, a_k = knot_rates(p, w_all, a_all)
     return ArmOrientation(p.order, h, q, w_k, a_k, K - 1, time.perf_counter() - t0)

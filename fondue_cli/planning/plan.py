@@ -13,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fondue_cli.errors import Diagnostic, FondueError
-from fondue_cli.planning import orientation as ori
+from fondue_cli.exceptions import PlanFailed, PlanInfeasible
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.planning.position import GroupPlan, PlanFailed, PlanInfeasible, arm_groups, plan_group, timeline
+from fondue_cli.planning import orientation as ori
+from fondue_cli.planning.position import GroupPlan, arm_groups, plan_group, timeline
 from fondue_cli.planning.report import (
     ItemReport,
     approach_details,

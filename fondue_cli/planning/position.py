@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from fondue_cli.exceptions import PlanFailed, PlanInfeasible
 from fondue_cli.lqt.condensed_qp import build_condensed
 from fondue_cli.lqt.problem import Layout, LQTProblem, Rows
 from fondue_cli.lqt.qp import QP, QPResult, solve
@@ -37,26 +38,6 @@ from fondue_cli.task import model as m
 KEEP_OUT_TOLERANCE = 1e-7  # m: largest knot displacement between two steps at convergence
 KEEP_OUT_MAX_STEPS = 60
 FORMS = ("sparse", "condensed")
-
-
-class PlanInfeasible(Exception):
-    """No plan satisfies the items; ``conflict`` is a minimal set that already conflicts."""
-
-    def __init__(self, status: str, conflict: list[Item], arms: list[str], miss: float = float("nan")):
-        self.status = status
-        self.conflict = conflict
-        self.arms = arms
-        self.miss = miss  # least total violation of the conflicting rows (their units)
-        super().__init__(f"infeasible ({status}): " + "; ".join(i.label for i in conflict))
-
-
-class PlanFailed(Exception):
-    """The solver stopped without an answer (not an infeasibility)."""
-
-    def __init__(self, status: str, arms: list[str]):
-        self.status = status
-        self.arms = arms
-        super().__init__(f"the QP solver stopped with status {status} for arms {', '.join(arms)}")
 
 
 @dataclass

@@ -14,18 +14,12 @@ import ast
 import operator
 from dataclasses import dataclass
 
+from fondue_cli.exceptions import ExpressionError
+
 _BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
         ast.Div: operator.truediv, ast.Pow: operator.pow}
 _CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
         ast.Eq: operator.eq, ast.NotEq: operator.ne}
-
-
-class ExpressionError(ValueError):
-    """What is wrong with an expression, with the column (1-based) where it is."""
-
-    def __init__(self, message: str, column: int = 1):
-        super().__init__(message)
-        self.column = column
 
 
 @dataclass(frozen=True)

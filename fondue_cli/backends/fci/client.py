@@ -15,17 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fondue_cli.exceptions import HandshakeError
+
 from . import protocol as P
-
-
-class ProbeError(Exception):
-    """A failed step: ``step`` (connect, handshake, state, model), ``message`` (what happened
-    and what to check)."""
-
-    def __init__(self, step: str, message: str) -> None:
-        super().__init__(message)
-        self.step = step
-        self.message = message
 
 
 @dataclass
@@ -89,7 +81,7 @@ def state_summary(rec: np.void) -> dict:
 
 
 def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult:
-    """The FCI handshake with ``address`` (see the module docstring); raises :class:`ProbeError`."""
+    """The FCI handshake with ``address`` (see the module docstring); raises :class:`~fondue_cli.exceptions.HandshakeError`."""
     t0 = time.monotonic()
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     udp.bind(("", 0))
@@ -99,16 +91,16 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
         try:
             tcp.connect((address, P.COMMAND_PORT))
         except ConnectionRefusedError:
-            raise ProbeError("connect", f"nothing accepts connections at {address}:{P.COMMAND_PORT} "
+            raise HandshakeError("connect", f"nothing accepts connections at {address}:{P.COMMAND_PORT} "
                              "(connection refused): is the Franka Control Interface (FCI) activated "
                              "in Desk, and is this the robot's address (the control box's, not the "
                              "arm's)?") from None
         except socket.timeout:
-            raise ProbeError("connect", f"no answer from {address}:{P.COMMAND_PORT} within "
+            raise HandshakeError("connect", f"no answer from {address}:{P.COMMAND_PORT} within "
                              f"{timeout:g} s: is the robot on, on this network (ping {address}), "
                              "and not behind a firewall?") from None
         except OSError as e:
-            raise ProbeError("connect", f"cannot reach {address}:{P.COMMAND_PORT}: {e.strerror or e}; "
+            raise HandshakeError("connect", f"cannot reach {address}:{P.COMMAND_PORT}: {e.strerror or e}; "
                              "check the address and the network cable") from None
         tcp.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         t1 = time.monotonic()
@@ -118,7 +110,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
         try:
             body = _response(tcp, P.Command.CONNECT, 0, time.monotonic() + timeout)
         except (socket.timeout, ConnectionResetError, OSError):
-            raise ProbeError("handshake", f"{address}:{P.COMMAND_PORT} accepted the connection but did "
+            raise HandshakeError("handshake", f"{address}:{P.COMMAND_PORT} accepted the connection but did "
                              f"not answer the FCI handshake within {timeout:g} s: is it a Franka robot "
                              "with FCI active (and not already busy with another client)?") from None
         status, version = P.CONNECT_RESPONSE.unpack_from(body)
@@ -131,11 +123,11 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
         try:
             data, _ = udp.recvfrom(4096)
         except socket.timeout:
-            raise ProbeError("state", f"the robot at {address} accepted the connection but sent no "
+            raise HandshakeError("state", f"the robot at {address} accepted the connection but sent no "
                              f"state (UDP) within {timeout:g} s: a firewall on this computer may block "
                              "UDP from the robot") from None
         if len(data) != P.ROBOT_STATE_SIZE:
-            raise ProbeError("state", f"the robot at {address} sends {len(data)}-byte states; this "
+            raise HandshakeError("state", f"the robot at {address} sends {len(data)}-byte states; this "
                              f"libfranka ({P.LIBFRANKA_VERSION}) expects {P.ROBOT_STATE_SIZE}: the "
                              "robot's system version and the library do not match")
         result.state = state_summary(np.frombuffer(data, P.ROBOT_STATE)[0])
@@ -144,7 +136,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             try:
                 body = _response(tcp, P.Command.GET_ROBOT_MODEL, 1, time.monotonic() + timeout)
             except (socket.timeout, ConnectionResetError, OSError):
-                raise ProbeError("model", f"the robot at {address} did not send its model (URDF) "
+                raise HandshakeError("model", f"the robot at {address} did not send its model (URDF) "
                                  f"within {timeout:g} s") from None
             import xml.etree.ElementTree as ET
 
@@ -153,7 +145,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                 result.joints = [j.get("name") for j in root.iter("joint")]
                 result.has_flange = any(l.get("name") == "link8" for l in root.iter("link"))
             except ET.ParseError:
-                raise ProbeError("model", f"the robot at {address} sent a model that is not valid "
+                raise HandshakeError("model", f"the robot at {address} sent a model that is not valid "
                                  "URDF") from None
         return result
     finally:

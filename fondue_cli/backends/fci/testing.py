@@ -23,6 +23,8 @@ import sys
 import tempfile
 import time
 
+from fondue_cli.exceptions import EmulatorError
+
 _blocks = itertools.count()
 
 
@@ -50,10 +52,6 @@ def _free(address: str) -> bool:
         return False
     finally:
         s.close()
-
-
-class EmulatorError(RuntimeError):
-    pass
 
 
 class Emulator:
