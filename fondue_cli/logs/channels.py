@@ -24,6 +24,7 @@ TF_STATIC = "/tf_static"  # foxglove.FrameTransforms: world -> {arm}/panda_link0
 TF = "/tf"  # foxglove.FrameTransforms: {arm}/panda_link0 -> tool and -> target, every sample
 SCENE = "/scene"  # foxglove.SceneUpdate: scene objects and planned paths (for Foxglove's 3-D panel)
 EVENTS = "/events"  # foxglove.Log: run and step events, warnings, errors
+EVENT_LEVELS = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}  # foxglove.Log.level
 TIMING = "/controller/timing"  # sensor_msgs/msg/JointState as named scalars, microseconds
 
 

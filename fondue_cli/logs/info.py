@@ -16,14 +16,14 @@ This module imports no numpy: ``fondue log inspect`` starts in about a tenth of 
 from __future__ import annotations
 
 import io
-import json
 import os
 import struct
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs import channels as ch
+from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
+from fondue_cli.logs.recover import scan
 
 MAGIC = b"\x89MCAP0\r\n"
 FOOTER_RECORD = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -31,47 +31,6 @@ OP_SCHEMA, OP_CHANNEL, OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX = 0x03, 0x04, 0x08, 0
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_FOOTER = 0x0B, 0x0C, 0x0D, 0x0E, 0x02
 _WANTED = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_METADATA_INDEX, OP_ATTACHMENT_INDEX)
 _FONDUE_META = (ch.META_RUN, ch.META_PLAN, ch.META_SUMMARY, ch.META_REPORT, "fondue.repair")
-
-
-@dataclass
-class ChannelInfo:
-    topic: str
-    schema: str
-    encoding: str
-    messages: int
-    rate_hz: float | None  # messages / duration of the log
-
-
-@dataclass
-class LogInfo:
-    """A log's facts. ``truncated`` logs have ``recovered`` figures from a scan instead."""
-
-    path: str
-    size_bytes: int
-    profile: str
-    complete: bool  # footer, summary and statistics present
-    truncated: bool
-    problem: str | None  # why it is truncated, in a sentence
-    start_ns: int | None
-    end_ns: int | None
-    messages: int
-    chunks: int | None
-    channels: list[ChannelInfo] = field(default_factory=list)
-    metadata: dict[str, dict] = field(default_factory=dict)  # fondue records, decoded
-    attachments: list[str] = field(default_factory=list)
-    events: list[dict] = field(default_factory=list)  # from a scan only (truncated logs)
-    recovered: dict | None = None  # what a scan of a truncated log found
-
-    @property
-    def duration_s(self) -> float:
-        if self.start_ns is None or self.end_ns is None:
-            return 0.0
-        return (self.end_ns - self.start_ns) / 1e9
-
-    def as_dict(self) -> dict:
-        d = asdict(self)
-        d["duration_s"] = self.duration_s
-        return d
 
 
 def check_file(path: str | os.PathLike) -> Path:
@@ -111,8 +70,6 @@ def read_info(path: str | os.PathLike) -> LogInfo:
             if info is not None:
                 return info
             problem = "it has a footer but no summary section (written without one)"
-    from fondue_cli.logs.recover import scan
-
     return scan(p, problem, profile)
 
 
@@ -219,13 +176,3 @@ def _from_summary(f, p: Path, size: int, profile: str) -> LogInfo | None:
                    stats.message_start_time if stats.message_count else None,
                    stats.message_end_time if stats.message_count else None,
                    stats.message_count, stats.chunk_count, channels, metadata, attach)
-
-
-def decode_metadata(record: dict[str, str]) -> dict:
-    """A fondue metadata record's content (its ``json`` key), else the record itself."""
-    if "json" in record:
-        try:
-            return json.loads(record["json"])
-        except json.JSONDecodeError:
-            pass
-    return dict(record)

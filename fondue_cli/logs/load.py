@@ -53,7 +53,8 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap_protobuf.decoder import DecoderFactory
 
-    from fondue_cli.logs.info import check_file, decode_metadata
+    from fondue_cli.logs.facts import decode_metadata
+    from fondue_cli.logs.info import check_file
     from fondue_cli.logs.recover import Recovery, iter_records
 
     p = check_file(path)
@@ -139,12 +140,10 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
                 for _, b in items:
                     objects.extend(_objects(decode(b)))
             elif schema.name == "foxglove.Log":
-                from fondue_cli.logs.recover import _LEVEL
-
                 for ns, b in items:
                     m = decode(b)
                     kind, _, text = m.message.partition(": ")
-                    events.append({"t_s": (ns - start_ns) / 1e9, "level": _LEVEL.get(int(m.level), "unknown"),
+                    events.append({"t_s": (ns - start_ns) / 1e9, "level": ch.EVENT_LEVELS.get(int(m.level), "unknown"),
                                    "kind": kind, "message": text or kind,
                                    "step": m.name if m.name != "fondue" else None})
     for a in arms.values():

@@ -5,7 +5,7 @@ chunk it had closed (at most about a second of data is lost), but no summary. Th
 reader's :class:`~mcap.stream_reader.StreamReader` reads records in file order; it raises at
 the first incomplete one, and everything before is what can be recovered. :func:`iter_records`
 yields those records and remembers why it stopped; :func:`scan` turns them into the same
-:class:`~fondue_cli.logs.info.LogInfo` as a complete log, with ``truncated`` set.
+:class:`~fondue_cli.logs.facts.LogInfo` as a complete log, with ``truncated`` set.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fondue_cli.logs import channels as ch
-from fondue_cli.logs.info import ChannelInfo, LogInfo, decode_metadata
+from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
 
 
 @dataclass
@@ -126,9 +126,6 @@ def t0_run(metadata: dict, first_ns: int | None) -> int | None:
         return first_ns
 
 
-_LEVEL = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
-
-
 def _events(chans: dict[int, _Channel], schemas: dict, start_ns: int | None) -> list[dict]:
     """The /events log lines, decoded with the schema stored in the file (protobuf)."""
     from mcap_protobuf.decoder import DecoderFactory
@@ -145,7 +142,7 @@ def _events(chans: dict[int, _Channel], schemas: dict, start_ns: int | None) -> 
             ns = m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
             kind, _, text = m.message.partition(": ")
             out.append({"t_s": (ns - start_ns) / 1e9 if start_ns is not None else None,
-                        "level": _LEVEL.get(int(m.level), "unknown"), "kind": kind, "message": text or kind,
+                        "level": ch.EVENT_LEVELS.get(int(m.level), "unknown"), "kind": kind, "message": text or kind,
                         "step": m.name if m.name != "fondue" else None})
     out.sort(key=lambda e: e["t_s"] or 0.0)
     return out
