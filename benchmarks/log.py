@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import statistics
 import subprocess
@@ -22,8 +21,11 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
+
 TASK = ROOT / "tasks" / "two-arms-meet.yaml"
 
 

@@ -14,18 +14,17 @@ deviation column only says how far the path goes.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
+import statistics
+import sys
+import time
+from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
+
+# isort: split
+import numpy as np  # noqa: E402
 
 from fondue_cli.geometry import quaternion as quat  # noqa: E402
 from fondue_cli.planning.orientation import OrientationProblem, geodesic_deviation, plan_sqp  # noqa: E402

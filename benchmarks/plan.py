@@ -16,19 +16,16 @@ than a thousand time steps "could literally take an eternity".
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
 from fondue_cli.planning.plan import plan_task  # noqa: E402
 from fondue_cli.task.load import load_task_text  # noqa: E402
 from fondue_cli.task.recipe import is_recipe  # noqa: E402

@@ -18,17 +18,33 @@ from __future__ import annotations
 
 import argparse
 import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
+import sys
+import time
+from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _root_arg(argv: list[str]) -> str | None:
+    """``--root PATH`` or ``--root=PATH`` in argv (main parses it again, for --help)."""
+    for i, a in enumerate(argv):
+        if a == "--root" and i + 1 < len(argv):
+            return argv[i + 1]
+        if a.startswith("--root="):
+            return a.split("=", 1)[1]
+    return None
+
+
+# the checkout benchmarked comes first on the path, and its fondue_cli is imported before
+# numpy: importing fondue_cli sets one BLAS thread (fondue_cli/__init__.py)
+CODE_ROOT = Path(_root_arg(sys.argv[1:]) or ROOT).resolve()
+sys.path.insert(0, str(CODE_ROOT))
+
+import fondue_cli  # noqa: E402, F401
+
+# isort: split
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 THESIS = {  # median position error in simulation (4.1.3, fig. 4.9); the thesis gives no max
     "ik": "— (orientation only: ~1e-4 rad mean, fig. 4.6)",
@@ -51,16 +67,16 @@ def ratio(value: float, target: float | None) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", help="the checkout whose fondue_cli is benchmarked (default: this one)")
-    args = ap.parse_args()
-    code_root = Path(args.root).resolve() if args.root else ROOT
-    sys.path.insert(0, str(code_root))
+    ap.parse_args()
+    if os.environ.get("OPENBLAS_NUM_THREADS") != "1":  # an older checkout's fondue_cli does not set it
+        print("warning: OPENBLAS_NUM_THREADS is not 1: BLAS may thread and slow every small solve\n")
     global SimBackend, ArmSpec, run_task, build_report, step_times, load_task, load_task_text
     from fondue_cli.backends.sim import ArmSpec, SimBackend
     from fondue_cli.run.loop import run_task
     from fondue_cli.run.report import build_report, step_times
     from fondue_cli.task.load import load_task, load_task_text
 
-    print(f"fondue_cli from {code_root}\n")
+    print(f"fondue_cli from {CODE_ROOT}\n")
     accuracy()
     real_time()
     mpc_horizon()

@@ -10,15 +10,10 @@ import importlib
 import os
 import sys
 
-# Small numpy matrices are 8-100x slower when BLAS threads: one thread for every command.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("MKL_NUM_THREADS", "1")
+import click
 
-import click  # noqa: E402
-
-from fondue_cli import __version__  # noqa: E402
-from fondue_cli.errors import FondueError  # noqa: E402
+from fondue_cli import __version__  # fondue_cli/__init__.py: one BLAS thread
+from fondue_cli.errors import FondueError
 
 # name -> ("module", "attribute", "one-line help")
 COMMANDS: dict[str, tuple[str, str, str]] = {

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import fondue_cli  # noqa: F401  before any test imports numpy: one BLAS thread (fondue_cli/__init__.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ROOT / "tasks"

@@ -9,7 +9,6 @@ struct, these tests say which one.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import textwrap
@@ -134,7 +133,7 @@ def session():
     thread.start()
     try:
         proc = subprocess.run([sys.executable, "-c", CLIENT, address], capture_output=True, text=True,
-                              timeout=60, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                              timeout=60)
     finally:
         server.stop()
         thread.join(timeout=5)

@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 JS_DIR = ROOT / "tests" / "js"
-ENV = {**os.environ, "RERUN_ANALYTICS": "0", "OPENBLAS_NUM_THREADS": "1"}
+ENV = {**os.environ, "RERUN_ANALYTICS": "0"}
 
 
 def rerun_exe() -> str:

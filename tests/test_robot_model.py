@@ -6,10 +6,6 @@ loading the same URDF (our PyBullet copy, with ``URDF_USE_INERTIA_FROM_FILE``).
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import numpy as np
 import pinocchio as pin
 import pybullet as pb

@@ -18,13 +18,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import click
+import numpy as np
 
-import click  # noqa: E402
-import numpy as np  # noqa: E402
-
-from fondue_cli.errors import FondueError  # noqa: E402
-from fondue_cli.exceptions import HandshakeError  # noqa: E402
+from fondue_cli.errors import FondueError
+from fondue_cli.exceptions import HandshakeError
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skipped"
 

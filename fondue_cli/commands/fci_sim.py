@@ -9,15 +9,12 @@ See docs/franka.md.
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import click
 
-import click  # noqa: E402
-
-from fondue_cli.errors import FondueError  # noqa: E402
+from fondue_cli.errors import FondueError
 
 
 class _Stop(Exception):

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small solves are 8-100x slower threaded
+import click
 
-import click  # noqa: E402
-
-from fondue_cli.errors import FondueError  # noqa: E402
+from fondue_cli.errors import FondueError
+from fondue_cli.task.model import CONTROLLERS
 
 
 @click.command("run")
@@ -17,7 +15,7 @@ from fondue_cli.errors import FondueError  # noqa: E402
 @click.option("--backend", type=click.Choice(["sim", "franka"]), default="sim", show_default=True,
               help="Where the arms are: sim = PyBullet; franka = real Pandas (or `fondue fci-sim`) "
               "through pylibfranka, addressed with --robot.")
-@click.option("--controller", type=click.Choice(["ik", "osc", "mpc"]), default=None,
+@click.option("--controller", type=click.Choice(CONTROLLERS), default=None,
               help="Tracker (default: the task's tracking.controller): ik joint velocities, "
               "osc operational-space torques, mpc LQT/MPC torques.")
 @click.option("--gui", is_flag=True, help="Open a PyBullet window (needs a display; real time).")

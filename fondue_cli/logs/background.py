@@ -208,5 +208,4 @@ def _serve(inp, out) -> int:
 
 
 if __name__ == "__main__":
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     sys.exit(_serve(sys.stdin.buffer, sys.stdout.buffer))

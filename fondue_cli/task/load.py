@@ -25,7 +25,6 @@ from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq, parse_yaml
 FORMAT_VERSION = 1
 SYSTEMS = ("double_integrator", "single_integrator")
 ROBOTS = ("panda",)
-CONTROLLERS = ("ik", "osc", "mpc")
 PRIORITIES = ("position", "orientation", "none")
 SENSES = ("eq", "le", "ge")
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -927,7 +926,7 @@ class _TaskBuilder:
         if tm is None:
             return None
         d = m.Tracking()
-        controller = r.string(tm.get("controller"), "tracking.controller", CONTROLLERS) \
+        controller = r.string(tm.get("controller"), "tracking.controller", m.CONTROLLERS) \
             if "controller" in tm else d.controller
         priority = r.string(tm.get("priority"), "tracking.priority", PRIORITIES) \
             if "priority" in tm else d.priority

@@ -291,11 +291,16 @@ class SceneObject:
     mark: Mark | None = None
 
 
+#: The trackers a task (``tracking.controller``) or ``--controller`` may name: joint velocities
+#: by IK, operational-space torques, LQT/MPC torques (:data:`fondue_cli.tracking.factory.TRACKERS`).
+CONTROLLERS = ("ik", "osc", "mpc")
+
+
 @dataclass(frozen=True)
 class Tracking:
     """How `fondue run` follows the plan (defaults chosen by the project)."""
 
-    controller: str = "osc"  # ik | osc | mpc
+    controller: str = "osc"  # one of CONTROLLERS
     priority: str = "position"  # position | orientation | none
     horizon: int = 20  # mpc horizon in control steps
     max_position_error: float = 0.01  # m: the run stops beyond this

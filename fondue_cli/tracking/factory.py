@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.robot.model import PandaModel
-from fondue_cli.task.model import Tracking
+from fondue_cli.task.model import CONTROLLERS, Tracking
 
 from .base import TaskTracker
 from .ik import IKTracker
@@ -14,7 +14,8 @@ from .osc import OSCTracker
 from .reference import Reference
 
 TRACKERS: dict[str, type[TaskTracker]] = {"ik": IKTracker, "osc": OSCTracker, "mpc": MPCTracker}
-CONTROLLERS = tuple(TRACKERS)
+if tuple(TRACKERS) != CONTROLLERS:  # the names a task may give are the trackers there are
+    raise RuntimeError(f"tracking.factory.TRACKERS {tuple(TRACKERS)} != task.model.CONTROLLERS {CONTROLLERS}")
 
 
 def make_tracker(controller: str, model: PandaModel, reference: Reference, tracking: Tracking,

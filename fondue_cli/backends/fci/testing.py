@@ -84,9 +84,7 @@ class Emulator:
         for a in self.addresses:
             cmd += ["--address", a]
         self._err = tempfile.TemporaryFile(mode="w+")
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, stdin=subprocess.DEVNULL,
-                                     env=env)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + self.startup_timeout
         buf = b""
         fd = self.proc.stdout.fileno()
