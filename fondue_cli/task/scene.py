@@ -33,7 +33,8 @@ from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
-from fondue_cli.task.load import FORMAT_VERSION, read_orientation, read_shape
+from fondue_cli.task.load import FORMAT_VERSION
+from fondue_cli.task.poses import read_orientation, read_shape
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
 

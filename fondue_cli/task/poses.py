@@ -1,0 +1,195 @@
+"""Objects, poses and orientations as a task file, a scene or a recipe writes them.
+
+Each reader returns the value, or None after recording in the :class:`Reader` what is wrong
+and what would be right (docs/task-format.md, "Poses and orientations").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.task import model as m
+from fondue_cli.task.reader import Reader
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar
+
+QUATERNION_NORM_TOLERANCE = 1e-2  # written quaternions this close to unit are normalised
+
+
+def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
+    """The ``objects:`` section: name -> object (position, orientation, optional shape)."""
+    out: dict[str, m.SceneObject] = {}
+    om = r.mapping(node, "objects", optional=node.keys() if isinstance(node, YMap) else ())
+    if om is None:
+        return out
+    for name in om.keys():
+        item = r.mapping(om.get(name), f"object '{name}'", required=("position",),
+                         optional=("orientation", "shape"))
+        if item is None:
+            continue
+        p = r.vector(item.get("position"), f"objects.{name}.position", unit="m")
+        q = read_orientation(r, item.get("orientation"), f"objects.{name}.orientation") \
+            if "orientation" in item else np.array([1.0, 0, 0, 0])
+        shape = read_shape(r, item.get("shape"), name) if "shape" in item else None
+        if p is not None and q is not None:
+            out[name] = m.SceneObject(name, p, q, shape, item.mark)
+    return out
+
+
+def read_shape(r: Reader, node: YNode, name: str) -> dict | None:
+    """A shape mapping ({sphere|box|cylinder: {...}}) -> dict (or None, recorded)."""
+    sm = r.mapping(node, f"objects.{name}.shape", optional=("sphere", "box", "cylinder"))
+    if sm is None:
+        return None
+    if len(sm.keys()) != 1:
+        r.error(f"objects.{name}.shape must be exactly one of sphere, box, cylinder", sm)
+        return None
+    kind = sm.keys()[0]
+    spec = {"sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height")}[kind]
+    dm = r.mapping(sm.get(kind), f"objects.{name}.shape.{kind}", required=spec)
+    if dm is None:
+        return None
+    out: dict = {"type": kind}
+    for key in spec:
+        if key == "size":
+            v = r.vector(dm.get(key), f"objects.{name}.shape.box.size", unit="m")
+            if v is not None and np.any(v <= 0):
+                r.error("box sizes must be positive", dm.get(key))
+                v = None
+        else:
+            v = r.number(dm.get(key), f"objects.{name}.shape.{kind}.{key}", positive=True, unit="m")
+        if v is None:
+            return None
+        out[key] = v
+    return out
+
+
+def read_orientation(r: Reader, node: YNode | None, what: str) -> np.ndarray | None:
+    """One of {w,x,y,z}, {rpy_deg}, {rpy}, {axis, angle_deg}, {axis, angle} -> [w,x,y,z]
+    (or None, recorded)."""
+    om = r.mapping(node, what, optional=("w", "x", "y", "z", "rpy_deg", "rpy", "axis",
+                                          "angle_deg", "angle"))
+    if om is None:
+        return None
+    keys = set(om.keys())
+    forms = {
+        "quaternion": {"w", "x", "y", "z"},
+        "rpy_deg": {"rpy_deg"},
+        "rpy": {"rpy"},
+        "axis_angle_deg": {"axis", "angle_deg"},
+        "axis_angle": {"axis", "angle"},
+    }
+    matches = [f for f, ks in forms.items() if keys == ks]
+    hint = ("write one of {w: 1, x: 0, y: 0, z: 0}, {rpy_deg: [180, 0, 0]} or "
+            "{axis: [0, 0, 1], angle_deg: 90}")
+    if not matches:
+        if keys & {"w", "x", "y", "z"} and keys <= {"w", "x", "y", "z"}:
+            missing = sorted({"w", "x", "y", "z"} - keys)
+            r.error(f"{what} is a quaternion missing {', '.join(missing)}", om, hint)
+        else:
+            r.error(f"{what} mixes or lacks orientation forms (has {', '.join(sorted(keys)) or 'nothing'})",
+                    om, hint)
+        return None
+    form = matches[0]
+    if form == "quaternion":
+        vals = [r.number(om.get(k), f"{what}.{k}") for k in "wxyz"]
+        if any(v is None for v in vals):
+            return None
+        q = np.array(vals, float)
+        norm = float(np.linalg.norm(q))
+        if norm < 1e-9:
+            r.error(f"{what} has zero norm and is no rotation", om,
+                    "the identity is {w: 1, x: 0, y: 0, z: 0}")
+            return None
+        if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            r.error(f"{what} has norm {norm:.4g}, not 1: a rotation quaternion is a unit vector",
+                    om, f"divide by the norm: {{w: {q[0] / norm:.6g}, x: {q[1] / norm:.6g}, "
+                        f"y: {q[2] / norm:.6g}, z: {q[3] / norm:.6g}}}")
+            return None
+        return q / norm
+    if form in ("rpy_deg", "rpy"):
+        v = r.vector(om.get(form), f"{what}.{form}", unit="degrees" if form == "rpy_deg" else "rad")
+        if v is None:
+            return None
+        if form == "rpy_deg":
+            v = np.radians(v)
+        return quat.from_rpy(*v)
+    axis = r.vector(om.get("axis"), f"{what}.axis")
+    key = "angle_deg" if form == "axis_angle_deg" else "angle"
+    angle = r.number(om.get(key), f"{what}.{key}")
+    if axis is None or angle is None:
+        return None
+    if np.linalg.norm(axis) < 1e-9:
+        r.error(f"{what}.axis has zero length", om.get("axis"), "give a direction such as [0, 0, 1]")
+        return None
+    if form == "axis_angle_deg":
+        angle = math.radians(angle)
+    return quat.from_axis_angle(axis / np.linalg.norm(axis), angle)
+
+
+def relative_object(r: Reader, node: YMap, what: str, objects: dict[str, m.SceneObject]
+                    ) -> m.SceneObject | None | bool:
+    """The object named by ``relative_to`` (None when absent, False when unknown)."""
+    if "relative_to" not in node:
+        return None
+    name = r.string(node.get("relative_to"), f"{what}.relative_to")
+    if name is None:
+        return False
+    if name not in objects:
+        known = ", ".join(objects) or "none are defined (add an `objects:` section)"
+        r.error(f"{what} is relative to the unknown object '{name}'", node.get("relative_to"),
+                f"known objects: {known}")
+        return False
+    return objects[name]
+
+
+def read_pose(r: Reader, node: YNode | None, what: str, home: m.Pose | None, goal: bool,
+              objects: dict[str, m.SceneObject]) -> m.Pose | None:
+    """``home`` or {position, orientation, velocity, angular_velocity, relative_to}; a goal's
+    velocities may be ``free``."""
+    if node is None:
+        return None
+    if isinstance(node, YScalar) and node.value == "home":
+        if home is None:
+            return None
+        return m.Pose(home.position, home.orientation, np.zeros(3), np.zeros(3), node.mark,
+                      node.mark, "home")
+    if isinstance(node, YScalar) and isinstance(node.value, str):
+        r.error(f"{what} must be `home` or a pose, not the text '{node.value}'", node,
+                "write `home` or {position: [x, y, z], orientation: {rpy_deg: [180, 0, 0]}}")
+        return None
+    pm = r.mapping(node, what, required=("position",),
+                   optional=("orientation", "velocity", "angular_velocity", "relative_to"))
+    if pm is None:
+        return None
+    p = r.vector(pm.get("position"), f"{what}.position", unit="m")
+    q = read_orientation(r, pm.get("orientation"), f"{what}.orientation") if "orientation" in pm else None
+    v = _rate(r, pm.get("velocity"), f"{what}.velocity", goal, "m/s")
+    w = _rate(r, pm.get("angular_velocity"), f"{what}.angular_velocity", goal, "rad/s")
+    rel = relative_object(r, pm, what, objects)
+    if p is None or ("orientation" in pm and q is None) or v is False or w is False or rel is False:
+        return None
+    if rel is not None:
+        Rm = quat.to_matrix(rel.orientation)
+        p = rel.position + Rm @ p
+        q = quat.multiply(rel.orientation, q) if q is not None else None
+        v = Rm @ v if v is not None else None
+        w = Rm @ w if w is not None else None
+    return m.Pose(p, q, v, w, pm.mark, pm.get("orientation").mark if q is not None else None)
+
+
+def _rate(r: Reader, node: YNode | None, what: str, allow_free: bool, unit: str
+          ) -> np.ndarray | None | bool:
+    """A velocity vector, zero when absent, None when `free` (goals only); False if bad."""
+    if node is None:
+        return np.zeros(3)
+    if isinstance(node, YScalar) and node.value == "free":
+        if allow_free:
+            return None
+        r.error(f"{what} cannot be `free` here: the start state is known", node,
+                "give a vector or leave it out (zero)")
+        return False
+    v = r.vector(node, what, unit=unit)
+    return False if v is None else v
