@@ -3,7 +3,7 @@
 MCAP metadata records are maps of strings to strings. Nested values (lists, dicts) are
 flattened into dotted keys (``arms.right.position_error_m.max``) so that Foxglove and Rerun
 show them as readable rows; the key ``json`` holds the same content as one JSON document,
-which is what fondue reads back (:func:`unflatten`).
+which is what fondue reads back (:func:`fondue_cli.logs.facts.decode_metadata`).
 """
 
 from __future__ import annotations
@@ -78,13 +78,6 @@ def record(value: dict) -> dict[str, str]:
     rows = flatten(value)
     rows["json"] = json.dumps(value, allow_nan=False, default=_jsonable)
     return rows
-
-
-def unflatten(record_: dict[str, str]) -> dict:
-    """The content of a record written by :func:`record` (its ``json`` key)."""
-    if "json" in record_:
-        return json.loads(record_["json"])
-    return dict(record_)
 
 
 def _jsonable(v: object) -> object:

@@ -20,11 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SINGLE_INTEGRATOR = "single_integrator"
-DOUBLE_INTEGRATOR = "double_integrator"
-ORDERS = {SINGLE_INTEGRATOR: 1, DOUBLE_INTEGRATOR: 2}
-
-
 @dataclass(frozen=True)
 class Integrator:
     """An integrator chain of ``order`` 1 or 2 on ``dim`` axes with time step ``h`` (s)."""
@@ -61,7 +56,3 @@ def integrator(order: int, h: float, dim: int = 3) -> Integrator:
         B = np.vstack([0.5 * h * h * eye, h * eye])
     return Integrator(order=order, h=float(h), dim=dim, A=A, B=B)
 
-
-def system_order(system: str) -> int:
-    """``'single_integrator'`` -> 1, ``'double_integrator'`` -> 2."""
-    return ORDERS[system]

@@ -79,9 +79,6 @@ class GroupPlan:
     keep_out_steps: int = 0
     keep_out_history: list[float] = field(default_factory=list)  # max change per step (m)
 
-    def arm_index(self, name: str) -> int:
-        return self.arms.index(name)
-
 
 def timeline(task: m.Task) -> Timeline:
     return Timeline(K=task.K, D=task.D, dt=task.dt, order=task.order)

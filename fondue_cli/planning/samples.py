@@ -44,10 +44,6 @@ class Timeline:
         """Every control sample from knot k0 to knot k1, both included."""
         return np.arange(k0 * self.D, k1 * self.D + 1)
 
-    def knot_samples(self, k0: int, k1: int) -> np.ndarray:
-        """The control samples that are knots k0..k1."""
-        return np.arange(k0, k1 + 1) * self.D
-
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples -> (knot interval k, offset tau in s); the last sample is (K-1, 0)."""
         s = np.asarray(s)

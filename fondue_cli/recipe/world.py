@@ -101,7 +101,6 @@ class RecipeWorld(SimBackend):
         #: physics steps simulated (motions and gripper actions)
         self.physics_steps = 0
         self.finger_target = [panda.FINGER_MAX for _ in self.arms]
-        self._frozen: list[np.ndarray] | None = None
 
     def _add_object(self, obj) -> int:
         """A scene object as a static body: its shape and its ``parts`` (a handle, a neck)."""

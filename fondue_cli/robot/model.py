@@ -311,12 +311,6 @@ class PandaModel:
         oMf = pin.updateFramePlacement(self.model, d, self.tool_frame_id)
         return oMf.translation.copy(), oMf.rotation.copy()
 
-    def tool_placement(self, q: np.ndarray) -> pin.SE3:
-        """The tool frame in the world as a ``pin.SE3`` (a copy)."""
-        d = self.query_data
-        pin.forwardKinematics(self.model, d, np.asarray(q, float))
-        return pin.SE3(pin.updateFramePlacement(self.model, d, self.tool_frame_id))
-
     def tool_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The 6×7 tool Jacobian at ``q`` (world axes, linear rows first), a fresh array."""
         return pin.computeFrameJacobian(

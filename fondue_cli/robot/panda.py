@@ -100,12 +100,6 @@ def urdf_path() -> Path:
     return description_dir() / "urdf" / "panda.urdf"
 
 
-def package_dirs() -> list[str]:
-    """Directories that resolve ``package://example-robot-data/...`` for Pinocchio."""
-    # .../cmeel.prefix/share holds example-robot-data/robots/panda_description
-    return [str(description_dir().parents[2])]
-
-
 def urdf_limits() -> dict[str, np.ndarray]:
     """Limits read from the URDF's ``<limit>`` tags of the arm joints (for cross-checks).
 

@@ -138,24 +138,27 @@ def solve_ik(
         J = pin.getFrameJacobian(m, d, fid, _LWA)[:k]
         lam2 = damping**2 + 0.01 * float(e @ e)
         lam2_p = damping**2 + 0.01 * float(e[:3] @ e[:3])
-
-        def step_for(J: np.ndarray) -> np.ndarray:
-            if position_first:
-                return _position_first_step(J, e, lam2_p, lam2)
-            return J.T @ np.linalg.solve(J @ J.T + lam2 * eye, e)
-
-        dq = step_for(J)
+        dq = _damped_step(J, e, lam2, lam2_p, eye, position_first)
         # joints at a limit that the step pushes further out are frozen for this step
         blocked = ((q <= q_min) & (dq < 0)) | ((q >= q_max) & (dq > 0))
         if blocked.any():
             J = J.copy()
             J[:, blocked] = 0.0
-            dq = step_for(J)
+            dq = _damped_step(J, e, lam2, lam2_p, eye, position_first)
         step = np.max(np.abs(dq))
         if step > 0.5:  # rad: keep the linearisation meaningful
             dq *= 0.5 / step
         q = np.clip(q + dq, q_min, q_max)
     return q, pos_err, rot_err, False
+
+
+def _damped_step(J: np.ndarray, e: np.ndarray, lam2: float, lam2_p: float, eye: np.ndarray,
+                 position_first: bool) -> np.ndarray:
+    """The damped least-squares step dq = J' (J J' + lam2 I)^-1 e (``eye`` = I), or the
+    position-first one (:func:`_position_first_step`)."""
+    if position_first:
+        return _position_first_step(J, e, lam2_p, lam2)
+    return J.T @ np.linalg.solve(J @ J.T + lam2 * eye, e)
 
 
 def _position_first_step(J: np.ndarray, e: np.ndarray, lam2_p: float, lam2_r: float) -> np.ndarray:

@@ -81,10 +81,6 @@ class PotThermalModel:
     def add_cheese(self, kg: float) -> None:
         self.add("cheese", kg, 2500.0)
 
-    def _rate(self, T: float) -> float:
-        heat = self.efficiency * self.burner_power if self.on_burner else 0.0
-        return (heat - self.loss * (T - self.ambient)) / self._capacity(T)
-
     def advance(self, seconds: float) -> float:
         """Let ``seconds`` of simulated time pass; returns the new temperature.
 

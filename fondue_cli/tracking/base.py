@@ -95,11 +95,6 @@ class TaskTracker:
         self._lag = self.disc.lag if self.order == 2 and self.disc.semi_implicit else 0.0
         self.e_max = np.array([max_position_error or 0.01] * 3 + [max_orientation_error or 0.1] * 3)
 
-    def set_reference(self, reference: Reference) -> None:
-        """Follow another reference (same discretisation), e.g. after settling."""
-        self.ref = reference
-        self._on_reference()
-
     def _on_reference(self) -> None:
         """Hook: precompute what depends on the reference."""
 

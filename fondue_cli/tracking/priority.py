@@ -137,13 +137,10 @@ class Resolver:
         self.ok = False
         self.X = np.zeros((7, 6))
         self.cA = None
-        self._A = np.zeros((6, 6), order="F")
         # the posture's projection N_λ W of the columns W = [ν₀, q̇] (torque) or [q̇₀] (velocity)
         self._L0 = np.eye(6) * self.posture_damping**2
         self._B = np.zeros((6, 6), order="F")
         self.W = np.zeros((7, 2), order="F")
-        self._Y = np.zeros((6, 2), order="F")
-        self._Z = np.zeros((7, 2), order="F")
         self._coef = np.zeros(2)
         self.nu0 = self.W[:, 0]  # contiguous columns (Fortran order)
         self._w1 = self.W[:, 1]

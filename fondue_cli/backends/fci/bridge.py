@@ -62,10 +62,6 @@ TOLERANCE = 1e-6
 IDLE, TORQUE_CONTROL, VELOCITY_CONTROL, POSITION_CONTROL = 0, 1, 2, 3
 
 
-def _identity16() -> np.ndarray:
-    return P.column_major(np.eye(4))
-
-
 class ArmBody:
     """One emulated Panda: its firmware-side state, commands, checks and wire state."""
 

@@ -124,19 +124,3 @@ def flange_to_tool() -> np.ndarray:
     F = data.oMf[model.getFrameId("panda_link8")]
     T = data.oMf[model.getFrameId(panda.TOOL_FRAME)]
     return (F.actInv(T)).homogeneous
-
-
-@functools.lru_cache(maxsize=1)
-def flange_to_hand() -> np.ndarray:
-    """F_T_NE (4×4): the nominal end effector (``panda_hand``) in the flange frame."""
-    import pinocchio as pin
-
-    from fondue_cli.robot.model import build_arm_model
-
-    model = build_arm_model()
-    data = model.createData()
-    pin.forwardKinematics(model, data, np.array(panda.READY_Q))
-    pin.updateFramePlacements(model, data)
-    F = data.oMf[model.getFrameId("panda_link8")]
-    H = data.oMf[model.getFrameId("panda_hand")]
-    return (F.actInv(H)).homogeneous

@@ -112,7 +112,6 @@ class Link:
     move_id: int | None = None
     message_id: int = 0  # of the last state sent (the arm's robot time, ms)
     last_sent_id: int = 0
-    sent_in_motion: int = 0  # states of the running motion sent
     awaiting: bool = False  # that state is not answered yet
     commanding: bool = False  # the client sent a command in this motion
     resync: bool = False  # lockstep: a late answer; skip one state so the client catches up
@@ -309,7 +308,6 @@ class FCIServer:
                 pass
             link.last_sent_id = link.message_id
             if body.moving:
-                link.sent_in_motion += 1
                 link.awaiting = True
 
     @staticmethod
@@ -337,7 +335,6 @@ class FCIServer:
         if link.move_id is not None:
             self._reply(link, P.Command.MOVE, link.move_id, bytes([int(status)]))
         link.move_id = None
-        link.sent_in_motion = 0
         link.awaiting = link.commanding = False
         link.fresh = link.finish = False
 
@@ -377,7 +374,6 @@ class FCIServer:
         link.conn = None
         link.client_udp = None
         link.move_id = None
-        link.sent_in_motion = 0
         link.awaiting = link.commanding = False
         link.fresh = link.finish = False
 
@@ -539,7 +535,6 @@ class FCIServer:
             return
         body.start(mode, P.STATE_CONTROLLER_MODE[ctrl], P.STATE_MOTION_MODE[mg])
         link.move_id = cid
-        link.sent_in_motion = 0
         link.awaiting = link.commanding = link.resync = False
         link.fresh = link.finish = False
         link.lost_in_row = 0

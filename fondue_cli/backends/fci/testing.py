@@ -99,11 +99,7 @@ class Emulator:
                 if not chunk:
                     continue
                 buf += chunk
-        self.banner = buf.decode(errors="replace")
         return self
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
 
     def __exit__(self, *exc) -> None:
         p = self.proc
