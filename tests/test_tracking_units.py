@@ -16,6 +16,7 @@ from fondue_cli.tracking import orientation as ori
 from fondue_cli.tracking import safety
 from fondue_cli.tracking.lqr import axis_system, preview_weights, stationary_gain
 from fondue_cli.tracking.mpc import HorizonGains
+from fondue_cli.tracking.osc import OSCTracker
 from fondue_cli.tracking.priority import Resolver, hierarchical
 from fondue_cli.tracking.reference import Discretization, Reference
 from fondue_cli.task.load import load_task_text
@@ -45,11 +46,12 @@ def test_stationary_gain_is_the_limit_of_the_dp_recursion():
     assert K1[0, 0] == pytest.approx(50.0, rel=0.05)
 
 
-def test_integral_state_removes_a_constant_disturbance():
+def test_integral_state_removes_a_constant_disturbance(model):
     """One axis of the osc loop, semi-implicit Euler, a constant disturbance acceleration d:
     without the integral the error settles at d/k_p; with it at d/(k_p + k_i T_leak) (the
     leak), and the integral's clamp bounds what it can push."""
     dt, d = 1e-3, 0.5
+    settled = {}
     for integral in (0.0, 25.0):
         s = axis_system(2, dt, 50.0, True, integral)
         K, _ = stationary_gain(s)
@@ -65,9 +67,35 @@ def test_integral_state_removes_a_constant_disturbance():
             p += dt * v
         expected = d / (kp + ki / (1.0 - rho) * dt) if integral else d / kp
         assert p == pytest.approx(expected, rel=1e-6)
-        if integral:
-            assert p < 0.03 * without  # more than 30× smaller
-        without = p
+        settled[integral] = p
+    assert settled[25.0] < 0.03 * settled[0.0]  # more than 30× smaller
+
+    # the clamp, in the tracker: held 5 cm and 0.2 rad off its reference, the osc tracker's
+    # integral grows until k_i s = k_p e_max (the task's error bounds) and stops there
+    q = np.array(panda.READY_Q)
+    model.update(q, np.zeros(7))
+    p0, R0 = model.pose()
+    offset = 0.05 * np.array([1.0, -1.0, 0.9]) / np.linalg.norm([1.0, -1.0, 0.9])
+    phi = 0.2 * np.array([0.0, 0.6, 0.8])  # rotation vector, world axes
+    n = 400
+    ref = Reference(np.arange(n) * dt, np.tile(p0 + offset, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3)),
+                    np.tile(quat.multiply(quat.from_rotvec(phi), quat.from_matrix(R0)), (n, 1)),
+                    np.zeros((n, 3)), np.zeros((n, 3)), Discretization(dt, semi_implicit=True))
+    tracker = OSCTracker(model, ref, integral=25.0, max_position_error=0.01, max_orientation_error=0.1)
+    bound = tracker.kp * np.array([0.01] * 3 + [0.1] * 3)  # k_p e_max
+    np.testing.assert_allclose(tracker.ki * tracker.s_max, bound, rtol=1e-12)
+    tracker.start(0.0)
+    steps = 300
+    for k in range(steps):  # the arm does not move: the error stays
+        tracker.step(RobotState(t=k * dt, q=q, dq=np.zeros(7)))
+        assert np.all(tracker.ki * np.abs(tracker.s) <= bound * (1 + 1e-12))
+    e = np.concatenate([offset, phi])
+    np.testing.assert_allclose(tracker.e, e, atol=1e-9)
+    unclamped = e * dt * (1 - tracker.rho**steps) / (1 - tracker.rho)  # s_{k+1} = rho s_k + dt e
+    held = np.abs(e) > 0
+    assert np.all(tracker.ki * np.abs(unclamped[held]) > 2 * bound[held])  # the clamp is needed ...
+    np.testing.assert_allclose(tracker.ki * tracker.s[held], np.sign(e[held]) * bound[held], rtol=1e-12)
+    assert tracker.s[3] == pytest.approx(0.0, abs=1e-12)  # ... and holds the integral at the bound
 
 
 def test_chart_maps_are_the_sphere_maps():
