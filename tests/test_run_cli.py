@@ -1,4 +1,4 @@
-"""`fondue run`: the terminal summary, the JSON report of the spec, exit codes, the log."""
+"""`fondue run`: the terminal summary, the JSON report (docs/run-report.md), exit codes, the log."""
 
 from __future__ import annotations
 

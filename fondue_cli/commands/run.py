@@ -29,7 +29,7 @@ from fondue_cli.task.model import CONTROLLERS
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
               help="Draw the run (paths, tracking errors, torques) into a PNG.")
 @click.option("--report", "report_file", type=click.Path(dir_okay=False),
-              help="Write the run report (JSON, see the run-report spec).")
+              help="Write the run report (JSON, see docs/run-report.md).")
 @click.option("--from-step", type=int, default=0, show_default=True,
               help="Recipes: start at this step (with --resume, from a failed run's saved state).")
 @click.option("--resume", type=click.Path(dir_okay=False, exists=True),

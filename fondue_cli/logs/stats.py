@@ -2,7 +2,7 @@
 
 ``fondue log inspect`` reads them from that one metadata record instead of scanning the data.
 Error figures are over every logged sample (the run report, ``fondue.report``, holds the
-figures of the run-report spec, measured over the tracked motion only).
+figures of docs/run-report.md, measured over the tracked motion only).
 """
 
 from __future__ import annotations

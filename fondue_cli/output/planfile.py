@@ -1,10 +1,10 @@
-"""The plan file of `fondue plan -o plan.json` (docs/plan-file.md, spec task-format.md).
+"""The plan file of `fondue plan -o plan.json` (docs/task-format.md, "The plan file").
 
-Keys fixed by the spec: fondue, task, dt, duration, system, arms.<name>.{t, position,
-velocity, orientation, angular_velocity}, constraints[{index, type, t, residual,
-satisfied}], solver{status, iterations, seconds}. fondue adds more keys beside them
-(knot_dt, resolution, acceleration, per-constraint arms/window/margin/line, boundary
-residuals, solver details, cost), never changing the fixed ones.
+The core keys that outside checks read: fondue, task, dt, duration, system,
+arms.<name>.{t, position, velocity, orientation, angular_velocity}, constraints[{index,
+type, t, residual, satisfied}], solver{status, iterations, seconds}. fondue adds more keys
+beside them (knot_dt, resolution, acceleration, per-constraint arms/window/margin/line,
+boundary residuals, solver details, cost), never changing the core ones.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 r"""Orientation planning on the unit-quaternion sphere S^3 (thesis 2.3, 3.1.2).
 
-The model (spec "What the plan optimises"): per arm the state at knot k is the orientation
+The model (docs/task-format.md, "Orientation"): per arm the state at knot k is the orientation
 q_k (a unit quaternion) and the world-frame angular velocity w_k; the control is the
 world-frame angular acceleration a_k (double integrator) or the angular velocity w_k itself
 (single integrator), held over the knot interval h::

@@ -1,7 +1,7 @@
 """The state at any control sample, as a linear function of the knot variables.
 
 Between knots the control is held (zero-order hold), so at t = t_k + tau, 0 <= tau < h,
-the exact motion is (spec "What the plan optimises"; thesis 2.2.5)::
+the exact motion is (docs/task-format.md, "What the plan optimises"; thesis 2.2.5)::
 
     double integrator:  p(t) = p_k + tau v_k + tau^2/2 u_k,   v(t) = v_k + tau u_k
     single integrator:  p(t) = p_k + tau u_k,                 v(t) = u_k

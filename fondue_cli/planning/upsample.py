@@ -1,4 +1,4 @@
-"""Knots -> control samples, exactly (the spec's "between knots").
+"""Knots -> control samples, exactly (docs/task-format.md: "Between knots the control is held").
 
 The dt-rate trajectory is the exact motion under each knot's held control, not a spline
 fitted through the knots (thesis 3.1.1 used splines, which move off the dynamics): for

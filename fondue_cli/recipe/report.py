@@ -1,4 +1,4 @@
-"""The run report of a recipe (shared/spec/run-report.md, with ``steps``) and its summary."""
+"""The run report of a recipe (docs/run-report.md, "A recipe": with ``steps``) and its summary."""
 
 from __future__ import annotations
 

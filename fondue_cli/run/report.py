@@ -1,4 +1,4 @@
-"""The run's figures: the JSON report of ``../shared/spec/run-report.md`` and the terminal
+"""The run's figures: the JSON report of docs/run-report.md and the terminal
 summary, both from the :class:`~.record.RunRecord` (one computation, two renderings).
 
 Errors are over the tracked motion only (phase "track"), from the joint state by forward
@@ -68,7 +68,7 @@ def step_times(result: RunResult) -> np.ndarray:
 
 
 def build_report(result: RunResult, log: str | None = None) -> dict[str, Any]:
-    """The run report, keys exactly as ``run-report.md`` fixes them (more may be added)."""
+    """The run report, keys as docs/run-report.md describes them (more may be added)."""
     st = step_times(result) * 1e6
     rtf = result.duration_s / result.wall_s if result.wall_s > 0 else None
     return {
