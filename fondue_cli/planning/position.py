@@ -5,9 +5,9 @@ Per arm, with x_k = [p_k; v_k] (double integrator) or p_k (single), the plan is
     minimise   control_weight * sum_k ||u_k||^2
     subject to x_{k+1} = A x_k + B u_k,  start and goal states,  every constraint's rows
 
-(docs/task-format.md, "What the plan optimises"). The minimiser does not depend on the positive scalar
-control_weight, so the QP is solved with weight 1 (better scaled) and the cost reported
-with the task's weight. Arms that no constraint couples are independent problems and are
+(docs/task-format.md, "What the plan optimises"). The minimiser does not depend on the
+positive scalar control_weight, so the QP is solved with weight 1 (better scaled) and the
+cost reported with the task's weight. Arms that no constraint couples are independent problems and are
 solved separately; coupled arms share one block-diagonal QP (thesis 2.2.5, 4.1.3).
 
 ``keep_out`` is not convex: it is solved by sequential convex steps — each step replaces

@@ -81,7 +81,8 @@ def state_summary(rec: np.void) -> dict:
 
 
 def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult:
-    """The FCI handshake with ``address`` (see the module docstring); raises :class:`~fondue_cli.exceptions.HandshakeError`."""
+    """The FCI handshake with ``address`` (see the module docstring); raises
+    :class:`~fondue_cli.exceptions.HandshakeError`."""
     t0 = time.monotonic()
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     udp.bind(("", 0))
@@ -92,16 +93,16 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             tcp.connect((address, P.COMMAND_PORT))
         except ConnectionRefusedError:
             raise HandshakeError("connect", f"nothing accepts connections at {address}:{P.COMMAND_PORT} "
-                             "(connection refused): is the Franka Control Interface (FCI) activated "
-                             "in Desk, and is this the robot's address (the control box's, not the "
-                             "arm's)?") from None
+                                 "(connection refused): is the Franka Control Interface (FCI) activated "
+                                 "in Desk, and is this the robot's address (the control box's, not the "
+                                 "arm's)?") from None
         except socket.timeout:
             raise HandshakeError("connect", f"no answer from {address}:{P.COMMAND_PORT} within "
-                             f"{timeout:g} s: is the robot on, on this network (ping {address}), "
-                             "and not behind a firewall?") from None
+                                 f"{timeout:g} s: is the robot on, on this network (ping {address}), "
+                                 "and not behind a firewall?") from None
         except OSError as e:
             raise HandshakeError("connect", f"cannot reach {address}:{P.COMMAND_PORT}: {e.strerror or e}; "
-                             "check the address and the network cable") from None
+                                 "check the address and the network cable") from None
         tcp.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         t1 = time.monotonic()
         port = udp.getsockname()[1]
@@ -111,8 +112,8 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             body = _response(tcp, P.Command.CONNECT, 0, time.monotonic() + timeout)
         except (socket.timeout, ConnectionResetError, OSError):
             raise HandshakeError("handshake", f"{address}:{P.COMMAND_PORT} accepted the connection but did "
-                             f"not answer the FCI handshake within {timeout:g} s: is it a Franka robot "
-                             "with FCI active (and not already busy with another client)?") from None
+                                 f"not answer the FCI handshake within {timeout:g} s: is it a Franka robot "
+                                 "with FCI active (and not already busy with another client)?") from None
         status, version = P.CONNECT_RESPONSE.unpack_from(body)
         t2 = time.monotonic()
         result = ProbeResult(address, int(version), status == P.ConnectStatus.SUCCESS,
@@ -124,12 +125,12 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             data, _ = udp.recvfrom(4096)
         except socket.timeout:
             raise HandshakeError("state", f"the robot at {address} accepted the connection but sent no "
-                             f"state (UDP) within {timeout:g} s: a firewall on this computer may block "
-                             "UDP from the robot") from None
+                                 f"state (UDP) within {timeout:g} s: a firewall on this computer may block "
+                                 "UDP from the robot") from None
         if len(data) != P.ROBOT_STATE_SIZE:
             raise HandshakeError("state", f"the robot at {address} sends {len(data)}-byte states; this "
-                             f"libfranka ({P.LIBFRANKA_VERSION}) expects {P.ROBOT_STATE_SIZE}: the "
-                             "robot's system version and the library do not match")
+                                 f"libfranka ({P.LIBFRANKA_VERSION}) expects {P.ROBOT_STATE_SIZE}: the "
+                                 "robot's system version and the library do not match")
         result.state = state_summary(np.frombuffer(data, P.ROBOT_STATE)[0])
         if model:
             tcp.sendall(P.header(P.Command.GET_ROBOT_MODEL, 1, 0))
@@ -137,7 +138,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                 body = _response(tcp, P.Command.GET_ROBOT_MODEL, 1, time.monotonic() + timeout)
             except (socket.timeout, ConnectionResetError, OSError):
                 raise HandshakeError("model", f"the robot at {address} did not send its model (URDF) "
-                                 f"within {timeout:g} s") from None
+                                     f"within {timeout:g} s") from None
             import xml.etree.ElementTree as ET
 
             try:
@@ -146,7 +147,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                 result.has_flange = any(l.get("name") == "link8" for l in root.iter("link"))
             except ET.ParseError:
                 raise HandshakeError("model", f"the robot at {address} sent a model that is not valid "
-                                 "URDF") from None
+                                     "URDF") from None
         return result
     finally:
         tcp.close()
