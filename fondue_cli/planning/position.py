@@ -5,9 +5,9 @@ Per arm, with x_k = [p_k; v_k] (double integrator) or p_k (single), the plan is
     minimise   control_weight * sum_k ||u_k||^2
     subject to x_{k+1} = A x_k + B u_k,  start and goal states,  every constraint's rows
 
-(spec "What the plan optimises"). The minimiser does not depend on the positive scalar
-control_weight, so the QP is solved with weight 1 (better scaled) and the cost reported
-with the task's weight. Arms that no constraint couples are independent problems and are
+(docs/task-format.md, "What the plan optimises"). The minimiser does not depend on the
+positive scalar control_weight, so the QP is solved with weight 1 (better scaled) and the
+cost reported with the task's weight. Arms that no constraint couples are independent problems and are
 solved separately; coupled arms share one block-diagonal QP (thesis 2.2.5, 4.1.3).
 
 ``keep_out`` is not convex: it is solved by sequential convex steps — each step replaces
@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from fondue_cli.exceptions import PlanFailed, PlanInfeasible
 from fondue_cli.lqt.condensed_qp import build_condensed
 from fondue_cli.lqt.problem import Layout, LQTProblem, Rows
 from fondue_cli.lqt.qp import QP, QPResult, solve
@@ -37,26 +38,6 @@ from fondue_cli.task import model as m
 KEEP_OUT_TOLERANCE = 1e-7  # m: largest knot displacement between two steps at convergence
 KEEP_OUT_MAX_STEPS = 60
 FORMS = ("sparse", "condensed")
-
-
-class PlanInfeasible(Exception):
-    """No plan satisfies the items; ``conflict`` is a minimal set that already conflicts."""
-
-    def __init__(self, status: str, conflict: list[Item], arms: list[str], miss: float = float("nan")):
-        self.status = status
-        self.conflict = conflict
-        self.arms = arms
-        self.miss = miss  # least total violation of the conflicting rows (their units)
-        super().__init__(f"infeasible ({status}): " + "; ".join(i.label for i in conflict))
-
-
-class PlanFailed(Exception):
-    """The solver stopped without an answer (not an infeasibility)."""
-
-    def __init__(self, status: str, arms: list[str]):
-        self.status = status
-        self.arms = arms
-        super().__init__(f"the QP solver stopped with status {status} for arms {', '.join(arms)}")
 
 
 @dataclass
@@ -97,9 +78,6 @@ class GroupPlan:
     stats: SolverStats
     keep_out_steps: int = 0
     keep_out_history: list[float] = field(default_factory=list)  # max change per step (m)
-
-    def arm_index(self, name: str) -> int:
-        return self.arms.index(name)
 
 
 def timeline(task: m.Task) -> Timeline:

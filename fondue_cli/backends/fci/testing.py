@@ -23,6 +23,8 @@ import sys
 import tempfile
 import time
 
+from fondue_cli.exceptions import EmulatorError
+
 _blocks = itertools.count()
 
 
@@ -50,10 +52,6 @@ def _free(address: str) -> bool:
         return False
     finally:
         s.close()
-
-
-class EmulatorError(RuntimeError):
-    pass
 
 
 class Emulator:
@@ -86,9 +84,7 @@ class Emulator:
         for a in self.addresses:
             cmd += ["--address", a]
         self._err = tempfile.TemporaryFile(mode="w+")
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, stdin=subprocess.DEVNULL,
-                                     env=env)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + self.startup_timeout
         buf = b""
         fd = self.proc.stdout.fileno()
@@ -103,11 +99,7 @@ class Emulator:
                 if not chunk:
                     continue
                 buf += chunk
-        self.banner = buf.decode(errors="replace")
         return self
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
 
     def __exit__(self, *exc) -> None:
         p = self.proc
