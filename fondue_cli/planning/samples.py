@@ -1,7 +1,7 @@
 """The state at any control sample, as a linear function of the knot variables.
 
 Between knots the control is held (zero-order hold), so at t = t_k + tau, 0 <= tau < h,
-the exact motion is (spec "What the plan optimises"; thesis 2.2.5)::
+the exact motion is (docs/task-format.md, "What the plan optimises"; thesis 2.2.5)::
 
     double integrator:  p(t) = p_k + tau v_k + tau^2/2 u_k,   v(t) = v_k + tau u_k
     single integrator:  p(t) = p_k + tau u_k,                 v(t) = u_k
@@ -43,10 +43,6 @@ class Timeline:
     def samples_between(self, k0: int, k1: int) -> np.ndarray:
         """Every control sample from knot k0 to knot k1, both included."""
         return np.arange(k0 * self.D, k1 * self.D + 1)
-
-    def knot_samples(self, k0: int, k1: int) -> np.ndarray:
-        """The control samples that are knots k0..k1."""
-        return np.arange(k0, k1 + 1) * self.D
 
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples -> (knot interval k, offset tau in s); the last sample is (K-1, 0)."""
