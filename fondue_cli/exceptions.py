@@ -10,7 +10,8 @@ The hierarchy::
     │   ├── ToolchainMissing, SimError   (fondue_cli.sensors.simprobe) the simulated probe
     │   └── RobotFault         (fondue_cli.backends.franka) a robot stopped the run
     ├── ExpressionError        a recipe's or scene's expression cannot be read
-    ├── PlanningError          no plan: PlanInfeasible, PlanFailed, OrientationFailed
+    ├── PlanningError          no plan: PlanInfeasible, PlanFailed, OrientationFailed,
+    │                          JointPlanError (the joints cannot follow the hands' path)
     ├── HandshakeError         the FCI handshake with a robot failed at one step
     └── EmulatorError          `fondue fci-sim` in a child process did not start
 
@@ -72,6 +73,20 @@ class PlanFailed(PlanningError):
 class OrientationFailed(PlanningError):
     """The orientation plan's sequential QP did not converge, or one of its steps has no
     solution."""
+
+
+class JointPlanError(PlanningError):
+    """The arm cannot follow the planned hand path: ``kind`` (unreachable, limits, speed,
+    acceleration, jerk, singular, clearance, solver), ``arm``, time ``t`` (s), a
+    ``message`` with the figures and ``detail`` (the joint, the pair of bodies, ...)."""
+
+    def __init__(self, kind: str, arm: str, t: float, message: str, detail: dict | None = None) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.arm = arm
+        self.t = t
+        self.message = message
+        self.detail = dict(detail or {})
 
 
 class HandshakeError(FondueException):

@@ -23,7 +23,7 @@ constraints:
     arm: right
     at: 0.6
     relative_to: pot
-    position: [0.0, -0.12, 0.36]
+    position: [0.0, -0.12, 0.40]
     velocity: [0, 0, 0]
   - type: orientation_via
     name: bottle tilted by 100 degrees

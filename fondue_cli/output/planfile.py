@@ -109,6 +109,25 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
             "groups": s.groups,
         },
         "cost": plan.cost,
+        **({"collision": collision_json(plan.collision)} if plan.collision is not None else {}),
+    }
+
+
+def collision_json(c) -> dict:
+    """The plan file's ``collision`` block (:class:`fondue_cli.planning.plan.CollisionReport`)."""
+    def closest(x: tuple[float, tuple[str, str], float]) -> dict:
+        return {"min_distance_m": _finite(x[0]), "pair": list(x[1]), "t": x[2]}
+
+    return {
+        "min_clearance_m": _finite(c.min_distance),
+        "pair": list(c.pair),
+        "t": c.t,
+        "clearance_m": c.clearance,
+        "between_samples_m": c.between_samples,
+        "pairs_checked": c.pairs,
+        "hand_rounds": c.hand_rounds,
+        "arms": {arm: {**closest(x), **({"self": closest(c.self_collision[arm])} if arm in c.self_collision else {})}
+                 for arm, x in c.per_arm.items()},
     }
 
 

@@ -42,6 +42,22 @@ def joint_line(jt: JointTrajectory) -> str:
             f"smallest singular value {jt.min_singular_value[0]:.3f}")
 
 
+def _pair(pair: tuple[str, str]) -> str:
+    return f"{pair[0]} – {pair[1]}"
+
+
+def clearance_line(c, arm: str) -> str:
+    """An arm's closest pair with the scene or the other arms, and with its own links."""
+    parts = []
+    if arm in c.per_arm:
+        d, pair, t = c.per_arm[arm]
+        parts.append(f"closest {_pair(pair)}: {d * 100:.1f} cm at {t:.2f} s")
+    if arm in c.self_collision:
+        d, pair, t = c.self_collision[arm]
+        parts.append(f"own links {pair[0].split()[-1]} – {pair[1].split()[-1]} {d * 1000:.1f} mm")
+    return "clearance: " + ("; ".join(parts) if parts else "nothing near")
+
+
 def plan_summary(plan: Plan) -> str:
     task, tl = plan.task, plan.timeline
     lines = [
@@ -69,6 +85,8 @@ def plan_summary(plan: Plan) -> str:
         )
         if plan.joints is not None:
             lines.append("               " + joint_line(plan.joints[name]))
+        if plan.collision is not None:
+            lines.append("               " + clearance_line(plan.collision, name))
     if plan.constraints:
         lines.append("  constraints:")
         lines.append(f"    {'#':>2}  {'type':<15} {'arms':<12} {'time':<17} {'residual':>9}  ok   line  notes")
@@ -80,6 +98,13 @@ def plan_summary(plan: Plan) -> str:
             )
     else:
         lines.append("  constraints: none")
+    c = plan.collision
+    if c is not None:
+        moved = (f"; the hands' path moved {c.hand_rounds} time{'s' if c.hand_rounds != 1 else ''} to keep clear"
+                 if c.hand_rounds else "")
+        lines.append(f"  collision: {c.pairs} pairs checked at every sample, closest {_pair(c.pair)} "
+                     f"{c.min_distance * 100:.2f} cm at {c.t:.3f} s (clearance {c.clearance * 100:.1f} cm); "
+                     f"between samples at most {c.between_samples * 1000:.2f} mm less{moved}")
     sv = plan.solver
     lines.append(
         f"  solver: Clarabel, {sv.form} QP, {sv.status}, {sv.iterations} iterations in "

@@ -41,6 +41,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 
+from fondue_cli.exceptions import JointPlanError
 from fondue_cli.lqt.qp import QP, solve
 from fondue_cli.robot.batch import BatchKinematics, pose_error
 from fondue_cli.robot.model import PandaModel
@@ -68,19 +69,6 @@ PENALTY = 1e6
 STEP_TOLERANCE = 1e-3
 #: Slack (rad, rad/s, m) under which a row counts as met.
 SLACK_TOLERANCE = 1e-7
-
-
-class JointPlanError(Exception):
-    """The hand's path cannot be followed by the arm: ``kind`` (unreachable, limits, speed,
-    singular, clearance), ``arm``, time ``t`` (s) and a message with the figures."""
-
-    def __init__(self, kind: str, arm: str, t: float, message: str, detail: dict | None = None) -> None:
-        super().__init__(message)
-        self.kind = kind
-        self.arm = arm
-        self.t = t
-        self.message = message
-        self.detail = dict(detail or {})
 
 
 @dataclass(frozen=True)

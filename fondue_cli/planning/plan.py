@@ -115,11 +115,14 @@ HAND_ROUNDS = 5
 class CollisionReport:
     """How close the planned bodies come (every checked pair, every control sample).
 
-    ``min_distance`` (m) of ``pair`` at ``t`` (s); ``clearance`` (m) that pair's required
-    clearance; ``between_samples`` (m) how far a distance can dip between two samples below
-    the smaller of theirs (:func:`fondue_cli.planning.clearance.between_samples`); per arm
-    its closest pair (distance, pair, t); ``hand_rounds`` how many times the hands' path was
-    changed to keep clear; ``pairs`` how many pairs were checked.
+    ``min_distance`` (m) of ``pair`` at ``t`` (s): the closest pair of the plan, ``clearance``
+    (m) the clearance that pair keeps; ``between_samples`` (m) how far a distance can dip
+    between two samples below the smaller of theirs
+    (:func:`fondue_cli.planning.clearance.between_samples`); ``per_arm``: each arm's closest
+    pair with anything but itself (the scene, the table, the other arms: distance, pair,
+    t), and ``self_collision`` its two closest links of its own (capsules may touch, not
+    overlap: clearance 0); ``hand_rounds`` how many times the hands' path was changed to
+    keep clear; ``pairs`` how many pairs were checked.
     """
 
     min_distance: float
@@ -128,6 +131,7 @@ class CollisionReport:
     clearance: float
     between_samples: float
     per_arm: dict[str, tuple[float, tuple[str, str], float]]
+    self_collision: dict[str, tuple[float, tuple[str, str], float]]
     hand_rounds: int
     pairs: int
 
@@ -256,20 +260,28 @@ def collision_report(scene: SceneClearance, joints: dict[str, JointTrajectory], 
     sw = scene.sweep(q)
     pairs = scene.model.pairs
     if not len(pairs):
-        return CollisionReport(float("inf"), ("", ""), 0.0, scene.clearance, 0.0, {}, rounds, 0)
-    per_arm = {}
-    for arm in joints:
-        cols = [k for k, p in enumerate(pairs) if f"arm '{arm}'" in p.a or f"arm '{arm}'" in p.b
-                or f"(arm '{arm}')" in p.a or f"(arm '{arm}')" in p.b]
-        if not cols:
-            continue
+        return CollisionReport(float("inf"), ("", ""), 0.0, scene.clearance, 0.0, {}, {}, rounds, 0)
+
+    def closest(cols: list[int]) -> tuple[float, tuple[str, str], float]:
         sub = sw.distances[:, cols]
         s, c = np.unravel_index(int(np.argmin(sub)), sub.shape)
         p = pairs[cols[c]]
-        per_arm[arm] = (float(sub[s, c]), (p.a, p.b), float(s * dt))
+        return float(sub[s, c]), (p.a, p.b), float(s * dt)
+
+    per_arm, own = {}, {}
+    for arm in joints:
+        tag = f"arm '{arm}'"
+        mine = [k for k, p in enumerate(pairs) if p.a.startswith(tag) or p.b.startswith(tag)
+                or p.a.endswith(f"({tag})") or p.b.endswith(f"({tag})")]
+        self_pairs = [k for k in mine if pairs[k].a.startswith(tag) and pairs[k].b.startswith(tag)]
+        others = [k for k in mine if k not in self_pairs]
+        if others:
+            per_arm[arm] = closest(others)
+        if self_pairs:
+            own[arm] = closest(self_pairs)
     bound = between_samples(scene.model, q, dt)
     return CollisionReport(float(sw.minimum), (sw.pair.a, sw.pair.b), float(sw.sample * dt),
-                           scene.clearance_of((sw.pair.a, sw.pair.b)), bound, per_arm, rounds, len(pairs))
+                           scene.clearance_of((sw.pair.a, sw.pair.b)), bound, per_arm, own, rounds, len(pairs))
 
 
 def _hand_paths(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray]

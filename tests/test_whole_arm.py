@@ -1,0 +1,176 @@
+"""Whole-arm plans, clear of the scene, the other arm and itself — found at plan time, not
+by the simulator: the issue's cases, each planned and then run in PyBullet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.errors import FondueError
+from fondue_cli.planning.clearance import SceneClearance, scene_model
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.robot.collision import Piece
+from fondue_cli.run.loop import run_task
+from fondue_cli.run.report import build_report
+from fondue_cli.task.load import load_task_text
+
+MEET_12 = """fondue: 1
+name: meet-12cm
+duration: 4.0
+planner: {knot_dt: 0.01}
+arms:
+  left:
+    base: {position: [0.0, 0.45, 0.0]}
+    start: home
+    goal: {position: [0.45, 0.60, 0.30]}
+  right:
+    base: {position: [0.0, -0.45, 0.0]}
+    start: home
+    goal: {position: [0.45, -0.60, 0.30]}
+constraints:
+  - type: meet
+    arms: [left, right]
+    at: 0.5
+    offset: [0.0, 0.12, 0.0]
+    velocity: match
+"""
+
+BLOCK = """fondue: 1
+name: block
+duration: 3.0
+planner: {knot_dt: 0.02}
+objects:
+  block: {position: [0.45, 0.0, 0.30], shape: {box: {size: [0.08, 0.08, 0.08]}}}
+arms:
+  right:
+    start: {position: [0.45, -0.30, 0.30]}
+    goal: {position: [0.45, 0.30, 0.30]}
+"""
+
+# Two arms facing each other across the table swap sides at one height: their hands cross
+SWAP = """fondue: 1
+name: swap
+duration: 6.0
+planner: {knot_dt: 0.02}
+arms:
+  left:
+    base: {position: [0.0, 0.0, 0.0]}
+    start: {position: [0.45, 0.18, 0.30]}
+    goal: {position: [0.45, -0.18, 0.30]}
+  right:
+    base: {position: [0.9, 0.0, 0.0], orientation: {rpy_deg: [0, 0, 180]}}
+    start: {position: [0.45, -0.18, 0.30]}
+    goal: {position: [0.45, 0.18, 0.30]}
+"""
+
+# A wall across the way with an 18 cm gap under it: the hand fits through, the wrist does not
+WALL = """fondue: 1
+name: low-wall
+duration: 4.0
+planner: {knot_dt: 0.02}
+objects:
+  wall: {position: [0.45, 0.0, 0.40], shape: {box: {size: [0.40, 0.04, 0.44]}}}
+arms:
+  right:
+    start: {position: [0.45, -0.30, 0.10], orientation: {rpy_deg: [-90, -90, 0]}}
+    goal: {position: [0.45, 0.25, 0.10], orientation: {rpy_deg: [-90, -90, 0]}}
+"""
+
+
+def _sim(task, controller="osc"):
+    specs = [ArmSpec(n, a.base_position, a.base_orientation) for n, a in task.arms.items()]
+    with SimBackend(specs, dt=task.dt, objects=task.objects.values()) as sim:
+        result = run_task(task, sim, controller)
+    return result, build_report(result)
+
+
+def _clearance(plan) -> float:
+    """The smallest distance of the plan's pairs with the scene or the other arm."""
+    return min(d for d, _, _ in plan.collision.per_arm.values())
+
+
+def test_a_meet_with_the_hands_12_cm_apart_is_refused_naming_both_hands():
+    with pytest.raises(FondueError) as err:
+        plan_task(load_task_text(MEET_12, "meet.yaml"))
+    assert err.value.exit_code == 3
+    text = "\n".join(str(d) for d in err.value.diagnostics)
+    assert "meet.yaml:15:5: error: conflicts: constraints[0] (meet at 2.000 s, line 15)" in text
+    assert "arm 'left' panda_hand" in text and "arm 'right' panda_hand" in text
+    # without the automatic clearance (the Cartesian plan alone) it "plans", as it did before
+    assert plan_task(load_task_text(MEET_12, "meet.yaml"), joints=False).satisfied
+
+
+def test_an_object_in_the_straight_path_is_planned_around_and_not_touched():
+    task = load_task_text(BLOCK, "block.yaml")
+    straight = plan_task(task, joints=False).arms["right"].samples.position
+    assert np.ptp(straight[:, 2]) < 1e-9  # the Cartesian plan goes straight through the box
+    plan = plan_task(task)
+    assert plan.collision.hand_rounds >= 1
+    assert _clearance(plan) >= 0.02 - 1e-6
+    p = plan.arms["right"].samples.position
+    assert p[:, 2].max() > 0.34  # over the box (its top at 0.34 m)
+    result, report = _sim(task)
+    assert report["ok"], report["reason"]
+    assert not any(e.kind == "collision" for e in result.record.events)
+
+
+def test_two_arms_swapping_sides_pass_one_over_the_other_without_contact():
+    task = load_task_text(SWAP, "swap.yaml")
+    plan = plan_task(task)
+    assert _clearance(plan) >= 0.02 - 1e-6
+    z = {arm: ap.samples.position[:, 2] for arm, ap in plan.arms.items()}
+    mid = len(z["left"]) // 2
+    assert abs(z["left"][mid] - z["right"][mid]) > 0.15  # one over the other where they cross
+    result, report = _sim(task)
+    assert report["ok"], report["reason"]
+
+
+def test_a_wall_too_low_for_the_wrist_is_refused_naming_the_wall_and_the_link():
+    with pytest.raises(FondueError) as err:
+        plan_task(load_task_text(WALL, "wall.yaml"))
+    assert err.value.exit_code == 3
+    text = "\n".join(str(d) for d in err.value.diagnostics)
+    assert "object 'wall'" in text
+    assert any(f"panda_link{i}" in text for i in (4, 5, 6))
+    assert "goal of arm 'right'" in text and "wall.yaml:" in text
+
+
+def test_support_functions_are_the_largest_projection_of_the_shape():
+    rng = np.random.default_rng(7)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    R *= np.sign(np.linalg.det(R))
+    p = rng.normal(size=3)
+    for kind, radius, half in (("box", 0.0, np.array([0.1, 0.2, 0.05])),
+                               ("capsule", 0.04, np.array([0.0, 0.0, 0.12])),
+                               ("cylinder", 0.07, np.array([0.07, 0.07, 0.09]))):
+        piece = Piece(kind, None, 0, R, p, radius, half)
+        # points of the shape, sampled densely on its surface
+        if kind == "box":  # its corners: a box's extreme points
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        elif kind == "capsule":
+            t = rng.uniform(-half[2], half[2], 20000)
+            d = rng.normal(size=(20000, 3))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            local = np.column_stack([np.zeros(20000), np.zeros(20000), t]) + radius * d
+        else:
+            a = rng.uniform(0, 2 * np.pi, 20000)
+            local = np.column_stack([radius * np.cos(a), radius * np.sin(a),
+                                     rng.choice([-half[2], half[2]], 20000)])
+        world = local @ R.T + p
+        for u in rng.normal(size=(25, 3)):
+            u /= np.linalg.norm(u)
+            h = float(piece.support(u))
+            assert h >= float(np.max(world @ u)) - 1e-12  # no point beyond it
+            assert h - float(np.max(world @ u)) < (1e-12 if kind == "box" else 3e-3)  # and reaches it
+
+
+@pytest.mark.parametrize("name", ["block", "swap"])
+def test_the_planned_clearance_holds_at_every_sample_by_the_collision_model(name):
+    text = {"block": BLOCK, "swap": SWAP}[name]
+    task = load_task_text(text, f"{name}.yaml")
+    plan = plan_task(task)
+    scene = SceneClearance(scene_model(task))
+    margins, _ = scene.sample_distances({a: jt.q for a, jt in plan.joints.items()})
+    assert margins.min() >= -1e-6  # every pair at its clearance (own links: not overlapping)
+    assert plan.collision.between_samples < 2e-3
