@@ -706,12 +706,11 @@ class CollisionModel:
         d = self._compute(qv)
         pin.computeJointJacobians(self._model, self._data, qv)
         rows, dist, Js, pa_l, pb_l, n_l = [], [], [], [], [], []
-        for k in range(len(self._pair_bodies)):
+        mins = np.minimum.reduceat(d, self._starts) if len(d) else d
+        for k in np.flatnonzero(mins < threshold).tolist():  # only the near pairs' witnesses
             lo = self._starts[k]
             hi = self._starts[k + 1] if k + 1 < len(self._starts) else len(d)
             s = lo + int(np.argmin(d[lo:hi]))
-            if d[s] >= threshold:
-                continue
             pa, pb, n = self._witness(s)
             u, v = self._shape_pairs[s]
             J = n @ (self._point_jacobian(self._pieces[v].anchor, pb)
