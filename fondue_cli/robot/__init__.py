@@ -4,7 +4,12 @@
   joint names, Franka's published limits, the tool frame, a PyBullet-loadable URDF copy;
 * :mod:`.model`: :class:`PandaModel`, Pinocchio kinematics and dynamics of the 7-DoF arm
   with locked fingers (thesis 2.1.2–2.1.3): FK, J, J̇q̇, M, h, g, Λ, μ, p, weighted J⁺, N;
-* :mod:`.reach`: :func:`check_pose`, is a tool pose within the arm's reach.
+* :mod:`.reach`: :func:`check_pose`, is a tool pose within the arm's reach;
+* :mod:`.capsules`: the capsules that contain each link's URDF collision geometry;
+* :mod:`.collision`: :class:`CollisionModel`, signed distances between the arms, the
+  objects, a table and held objects, per configuration (coal) and over a trajectory
+  (:meth:`CollisionModel.sweep`), with :mod:`.distance` (closed-form kernels),
+  :mod:`.batch_kinematics` and :mod:`.self_collision` (which self pairs are checked).
 """
 
 from .model import (
@@ -21,7 +26,33 @@ from .model import (
 from .panda import JOINT_NAMES, READY_Q, TOOL_FRAME, pybullet_urdf_path, urdf_path
 from .reach import Reach, check_pose, reach_radius
 
+# The collision model loads on first use: it costs about 50 ms of imports that the commands
+# which never check collisions should not pay.
+_LAZY = {name: ".capsules" for name in ("CAPSULES", "Capsule")} | {
+    name: ".collision"
+    for name in ("Closest", "CollisionModel", "Held", "Linearization", "Obstacle", "Pair", "Sweep", "Table")
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
+    "CAPSULES",
+    "Capsule",
+    "Closest",
+    "CollisionModel",
+    "Held",
+    "Linearization",
+    "Obstacle",
+    "Pair",
+    "Sweep",
+    "Table",
     "DEFAULT_DAMPING",
     "DEFAULT_FINGER_POSITION",
     "Damping",

@@ -31,31 +31,37 @@ several shapes (a pot and its handle) d is the smallest over its shape pairs.
 :meth:`~CollisionModel.jacobians`): one Pinocchio model of all arms (their 7 joints each,
 arm after arm, each with its base placement) and a Pinocchio ``GeometryModel`` of coal
 primitives (``Capsule``, ``Sphere``, ``Box``, ``Cylinder``), one ``computeDistances`` for
-every checked shape pair (GJK/EPA tolerance 1e-10). The linearisation of a pair's distance
-with witness points ``p_a`` (on a), ``p_b`` (on b) and unit normal ``n`` from a to b
-(``p_b − p_a = d n``)::
+every checked shape pair (GJK/EPA tolerance 1e-12). (A ``GeometryModel`` per arm and coal
+calls from Python for the pairs across arms is 3x slower: benchmarks/collision.py.) The
+linearisation of a pair's distance with witness points ``p_a`` (on a), ``p_b`` (on b) and
+unit normal ``n`` from a to b (``p_b − p_a = d n``)::
 
     ∂d/∂q = nᵀ (J_b(p_b) − J_a(p_a)),    J_x(p) = J_v,x − [p − o_x]× J_ω,x
 
 with ``J_v, J_ω`` the joint Jacobian (``LOCAL_WORLD_ALIGNED``) of the joint that carries the
 body, ``o_x`` its origin: the velocity of the material point of x at p. It holds where the
 witness points are unique (almost everywhere); at a flat contact (parallel faces) d is only
-directionally differentiable.
+directionally differentiable. Against a cylinder, coal places the witness points on the
+curved side to about 1e-6 m, so ∂d/∂q is good to a few 1e-6 m/rad there (exact to
+rounding for capsules, spheres and boxes).
 
 **A trajectory** (:meth:`~CollisionModel.sweep`): batched forward kinematics
 (:mod:`.batch_kinematics`) and numpy distances over every sample at once, exact where it
-matters. Per shape pair and sample, a cheap lower bound first — bounding spheres
-``|c_a − c_b| − ρ_a − ρ_b``; for a box, the distance from the capsule's centre to the box
-minus its bounding radius — and only where that bound is below ``threshold`` the exact
-distance: closed form for capsule–capsule and capsule–box (:mod:`.distance`), coal for the
-rest (cylinders, box–box) after a tighter bound from bounding capsules and boxes. A
+matters. Per shape pair and window of consecutive samples, a lower bound first, from
+bounding spheres swept over the window (for a fixed box or cylinder, from the distance to
+its box); only in windows where it is below ``threshold`` every sample exactly: closed form
+for capsule–capsule and capsule–box, a golden-section search for capsule–cylinder
+(:mod:`.distance`), coal for the rest (box–box, cylinder–cylinder, box–cylinder, and a
+capsule inside a cylinder) after a tighter bound from bounding capsules and boxes. A
 distance below the threshold is therefore always exact (it equals
-:meth:`~CollisionModel.distances`); one at or above it may be a lower bound.
+:meth:`~CollisionModel.distances` to 1e-10 m); one at or above it may be a lower bound.
+On benchmarks/collision.py's 5 s two-arm plan (5,001 samples, 250 pairs) the sweep exact
+below 5 cm takes 0.09 s, 5,000 times less than the URDF meshes would.
 
 Coal's penetration depth against a cylinder is not the shortest separating translation when
-the other shape's core is inside the cylinder (measured: up to 2 cm too deep for a sphere
-whose centre is inside); apart, and in shallow contact, it is exact. The model reports
-coal's number.
+the other shape's core is inside the cylinder (measured: up to 3 cm too deep for a sphere
+whose centre is inside a 10 cm cylinder); apart, and in shallow contact, it is exact. The
+model reports coal's number.
 """
 
 from __future__ import annotations
@@ -85,7 +91,7 @@ Shape = Mapping[str, Any]
 
 FINGERS: tuple[str, str] = ("panda_leftfinger", "panda_rightfinger")
 HAND: tuple[str, ...] = ("panda_hand",) + FINGERS
-TOLERANCE = 1e-10  # GJK and EPA tolerance of every coal distance (m)
+TOLERANCE = 1e-12  # GJK and EPA tolerance of every coal distance (m)
 TABLE_MARGIN = 1.2  # m: the default table reaches this far beyond the bases (as the simulator's)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

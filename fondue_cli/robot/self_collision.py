@@ -29,7 +29,7 @@ distance, then the share of samples in collision)::
       link5–fingers 1.8–2.3 %, link0–link5/6/7/hand/fingers 0.6–2.1 %,
       link1–link5/6/7/hand/fingers 0.5–1.5 %, link2–link5/6/7/hand/fingers 0.3–0.8 %
 
-22 pairs per arm are checked. link5–link7 and link5–hand are close by construction (link6
+26 pairs per arm are checked. link5–link7 and link5–hand are close by construction (link6
 between them is short): at READY_Q their capsules are 7.0 mm and 35.4 mm apart (the URDF
 meshes 22.1 mm and 66.8 mm). Over 20,000 uniform samples the capsules of link5 and link7
 touch in 33 % of the configurations (joint 6 folding the wrist back) and the meshes in
@@ -128,32 +128,33 @@ def clearances(samples: int = 200_000, seed: int = 0, refine: int = 5
              if frozenset((caps[i][0], caps[j][0])) not in ADJACENT and caps[i][1] != caps[j][1]]
     rng = np.random.default_rng(seed)
     lo, hi = np.asarray(panda.Q_MIN), np.asarray(panda.Q_MAX)
-    best_d = np.full(len(pairs), np.inf)
-    best_q = np.zeros((len(pairs), refine, 7))
-    best_k = np.full((len(pairs), refine), np.inf)
+    sampled = np.full(len(pairs), np.inf)
+    best_q = np.zeros((len(pairs), 0, 7))
+    best_k = np.zeros((len(pairs), 0))
     hits = np.zeros(len(pairs))
     chunk = 10_000
     for start in range(0, samples, chunk):
         q = rng.uniform(lo, hi, (min(chunk, samples - start), 7))
         d = _pair_distances(chain, caps, pairs, q)
         hits += (d < 0.0).sum(0)
-        for k in range(len(pairs)):
-            idx = np.argpartition(d[:, k], refine)[:refine] if len(d) > refine else np.arange(len(d))
-            cand_d = np.concatenate([best_k[k], d[idx, k]])
-            cand_q = np.concatenate([best_q[k], q[idx]])
-            keep = np.argsort(cand_d)[:refine]
-            best_k[k], best_q[k] = cand_d[keep], cand_q[keep]
+        sampled = np.minimum(sampled, d.min(0))
+        if refine:  # keep the `refine` closest samples of each pair
+            idx = np.argsort(d, axis=0)[:refine].T  # (pairs, refine)
+            cand_k = np.concatenate([best_k, np.take_along_axis(d.T, idx, 1)], axis=1)
+            cand_q = np.concatenate([best_q, q[idx]], axis=1)
+            keep = np.argsort(cand_k, axis=1)[:, :refine]
+            best_k = np.take_along_axis(cand_k, keep, 1)
+            best_q = np.take_along_axis(cand_q, keep[:, :, None], 1)
     out = {}
     bounds = list(zip(lo, hi))
     for k, (i, j) in enumerate(pairs):
-        m = best_k[k].min()
+        m = float(sampled[k])
         if refine and m < 0.1:  # pairs farther than 10 cm need no refinement to be excluded
             for q0 in best_q[k]:
                 res = minimize(lambda x, pair=(i, j): _pair_distances(chain, caps, [pair], x[None])[0, 0],
                                q0, method="L-BFGS-B", bounds=bounds)
                 m = min(m, float(res.fun))
-        best_d[k] = m
-        out[frozenset((caps[i][0], caps[j][0]))] = (float(m), float(hits[k] / samples))
+        out[frozenset((caps[i][0], caps[j][0]))] = (m, float(hits[k] / samples))
     return out
 
 
