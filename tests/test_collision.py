@@ -74,10 +74,10 @@ def point_cylinder_reference(x, r, h):
 
 def along_segment(f, p, q):
     """min over s in [0, 1] of f(p + s (q − p)) for convex f: a grid, then Brent's method."""
-    s = np.linspace(0, 1, 201)
+    s = np.linspace(0, 1, 21)
     values = [f(p + x * (q - p)) for x in s]
     k = int(np.argmin(values))
-    lo, hi = s[max(k - 1, 0)], s[min(k + 1, 200)]
+    lo, hi = s[max(k - 1, 0)], s[min(k + 1, 20)]
     res = minimize_scalar(lambda x: f(p + x * (q - p)), bounds=(lo, hi), method="bounded",
                           options={"xatol": 1e-13})
     return min(min(values), float(res.fun))
@@ -532,3 +532,52 @@ def test_capsules_are_conservative_against_pybullets_meshes():
                     gaps.append(bullet - d[k])
     assert len(gaps) > 300
     assert np.median(gaps) < 0.02  # conservative, not absurdly so (measured: 7 mm)
+
+
+def test_a_recipe_scene_with_parts_and_the_simulators_world_agree():
+    from fondue_cli.backends.sim import pb
+    from fondue_cli.recipe.world import RecipeWorld
+    from fondue_cli.task.scene import load_scene
+
+    scene = load_scene("tasks/scenes/fonduebot.yaml")
+    arms = {name: PandaModel(base=(p, quat.to_matrix(q))) for name, (p, q) in scene.bases.items()}
+    cm = CollisionModel(arms, scene.objects.values(), table=Table.of(scene.table))
+    shaped = {n for n, o in scene.objects.items() if o.shape is not None}
+    assert {b for b in cm.bodies if b.startswith("object")} == {f"object '{n}'" for n in shaped}
+    pot = scene.objects["caquelon"]
+    handle_shape, handle_at, _ = pot.parts[0]
+    handle_centre = pot.position + handle_at
+    # configurations of the left arm that come within 10 cm of the pot or its handle
+    Q = random_q(np.random.default_rng(13), 5000)
+    sweep = cm.sweep({"left": Q, "right": panda.READY_Q}, threshold=0.1, window=1)  # unrelated samples
+    cols = [k for k, p in enumerate(cm.pairs) if p.a.startswith("arm 'left'") and p.b == "object 'caquelon'"]
+    near = Q[sweep.distances[:, cols].min(1) < 0.1][:40]
+    assert len(near) == 40
+    checked = 0
+    gaps = []
+    with RecipeWorld(scene, {"persons": 2}) as world:
+        arm = world.arms[0]
+        assert arm.name == "left"
+        link_index = {name: i for i, name in arm.link_names.items()}
+        pot_body = world.bodies["caquelon"]
+        for q in near:
+            world.reset(0, q)
+            d = cm.distances({"left": q, "right": panda.READY_Q})
+            for link in LINKS[2:]:
+                k = pair_index(cm, f"arm 'left' {link}", "object 'caquelon'")
+                pa, qa, r = capsule_world(arms["left"], q, link)
+                if d[k] > 0:  # the pot and its handle, each by a search along the capsule's segment
+                    pot_ref = along_segment(lambda x: point_cylinder_reference(x - pot.position, 0.1, 0.05), pa, qa)
+                    half = 0.5 * np.asarray(handle_shape["size"])
+                    handle_ref = along_segment(lambda x, h=half: point_box_reference(x - handle_centre, h), pa, qa)
+                    assert abs(d[k] - (min(pot_ref, handle_ref) - r)) < TOL
+                    checked += 1
+                if d[k] < 0.15:
+                    points = pb.getClosestPoints(arm.body, pot_body, 0.5, linkIndexA=link_index[link],
+                                                 physicsClientId=world.cid)
+                    if points:
+                        bullet = min(c[8] for c in points)
+                        assert d[k] <= bullet + 1e-6
+                        gaps.append(bullet - d[k])
+    assert checked > 80 and len(gaps) > 40
+    assert np.median(gaps) < 0.02

@@ -115,6 +115,13 @@ class Table:
     size: tuple[float, float] | None = None
     thickness: float = 0.05
 
+    @classmethod
+    def of(cls, table: Any) -> Table | None:
+        """From anything with ``center``, ``size`` and ``height`` (a recipe scene's table)."""
+        if table is None:
+            return None
+        return cls(float(table.height), tuple(map(float, table.center)), tuple(map(float, table.size)))
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -225,8 +232,9 @@ class Sweep:
     ``distances`` (N, P): per sample and checked pair, exact where below ``threshold``,
     otherwise a lower bound at or above it. ``min_distance`` (N,) and ``closest`` (N,) are
     each sample's smallest distance and the index of its pair; ``minimum`` at ``sample`` for
-    ``pair`` the overall smallest. ``exact`` counts the shape pairs computed exactly by each
-    narrow phase (``capsule-capsule``, ``capsule-box``, ``coal``) out of ``shape_pairs``.
+    ``pair`` the overall smallest. ``exact`` counts the shape pairs × samples computed exactly
+    by each narrow phase (``capsule-capsule``, ``capsule-box``, ``capsule-cylinder``,
+    ``coal``) out of ``shape_pairs`` (all shape pairs × samples).
     """
 
     pairs: tuple[Pair, ...]
@@ -278,8 +286,11 @@ class _Piece:
         return self.p - axis, self.p + axis, r
 
     def bounding_radius(self) -> float:
+        """The radius of the smallest sphere about the centre that contains the shape."""
         if self.kind == _CAPSULE:
             return float(self.half[2] + self.radius)
+        if self.kind == _CYLINDER:
+            return float(np.hypot(self.radius, self.half[2]))
         return float(np.linalg.norm(self.half))
 
 
@@ -296,7 +307,7 @@ def _axis_frame(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _shape_pieces(shape: Shape, R: np.ndarray, p: np.ndarray, what: str) -> tuple[int, float, np.ndarray, Any]:
+def _shape(shape: Shape, what: str) -> tuple[int, float, np.ndarray, Any]:
     """(kind, radius, half, coal geometry) of a shape dict, with a clear error when malformed."""
     kind = shape.get("type") if isinstance(shape, Mapping) else None
 
@@ -428,20 +439,17 @@ class CollisionModel:
             X_obj = self._tool[h.arm] * pin.SE3(quat.to_matrix(h.orientation), np.asarray(h.position, float))
             body = _Body(f"held '{h.name}' (arm '{h.arm}')", "held", h.arm, h.name)
             for shape, X in self._shapes(h.shape, h.parts, X_obj, f"held '{h.name}'"):
-                kind, r, half, geometry = _shape_pieces(shape, X.rotation, X.translation, f"held '{h.name}'")
+                kind, r, half, geometry = _shape(shape, f"held '{h.name}'")
                 add(body, 1 + 7 * k + 6, X, kind, r, half, geometry)
         for o in self.objects:
             X_obj = pin.SE3(quat.to_matrix(o.orientation), np.asarray(o.position, float))
             body = _Body(f"object '{o.name}'", "object", None, o.name)
             for shape, X in self._shapes(o.shape, o.parts, X_obj, f"object '{o.name}'"):
-                kind, r, half, geometry = _shape_pieces(shape, X.rotation, X.translation, f"object '{o.name}'")
+                kind, r, half, geometry = _shape(shape, f"object '{o.name}'")
                 add(body, 0, X, kind, r, half, geometry)
         if self.table is not None:
             t = self.table
-            bases = np.array([self.arm_models[a].base.translation for a in self.arms])
-            lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
-            center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)
-            size = np.asarray(t.size if t.size is not None else hi - lo, float)
+            center, size = self._table_outline()
             full = np.array([size[0], size[1], t.thickness])
             X = pin.SE3(np.eye(3), np.array([center[0], center[1], t.height - 0.5 * t.thickness]))
             add(_Body("the table", "table", None, "table"), 0, X, _BOX, 0.0, 0.5 * full, coal.Box(*full))
@@ -532,15 +540,21 @@ class CollisionModel:
         self.pairs: tuple[Pair, ...] = tuple(Pair(B[i].name, B[j].name) for i, j in pairs)
         self.excluded: tuple[Exclusion, ...] = tuple(excluded)
 
-    def _standing_on_table(self) -> set[str]:
-        """Arms whose base stands upright on the table's top, inside its outline."""
-        if self.table is None:
-            return set()
+    def _table_outline(self) -> tuple[np.ndarray, np.ndarray]:
+        """The table's centre and size (x, y): given, or the bases and 1.2 m around them."""
         t = self.table
         bases = np.array([self.arm_models[a].base.translation for a in self.arms])
         lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
         center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)
         size = np.asarray(t.size if t.size is not None else hi - lo, float)
+        return center, size
+
+    def _standing_on_table(self) -> set[str]:
+        """Arms whose base stands upright on the table's top, inside its outline."""
+        if self.table is None:
+            return set()
+        t = self.table
+        center, size = self._table_outline()
         out = set()
         for arm in self.arms:
             base = self.arm_models[arm].base
@@ -655,17 +669,16 @@ class CollisionModel:
         d = self._compute(qv)
         pin.computeJointJacobians(self._model, self._data, qv)
         rows, dist, Js, pa_l, pb_l, n_l = [], [], [], [], [], []
-        for k in range(len(self._pair_bodies)):
+        body = np.minimum.reduceat(d, self._starts) if len(d) else d
+        for k in np.nonzero(body < threshold)[0]:
             lo = self._starts[k]
             hi = self._starts[k + 1] if k + 1 < len(self._starts) else len(d)
             s = lo + int(np.argmin(d[lo:hi]))
-            if d[s] >= threshold:
-                continue
             pa, pb, n = self._witness(s)
             u, v = self._shape_pairs[s]
             J = n @ (self._point_jacobian(self._pieces[v].anchor, pb)
                      - self._point_jacobian(self._pieces[u].anchor, pa))
-            rows.append(k)
+            rows.append(int(k))
             dist.append(d[s])
             Js.append(J)
             pa_l.append(pa)
@@ -732,7 +745,9 @@ class CollisionModel:
 
         ``qs``: arm -> (N, 7) joint positions (an arm that stands still may give (7,)).
         Exact below ``threshold`` (m), a lower bound at or above it; ``threshold=math.inf``
-        computes every distance exactly.
+        computes every distance exactly. ``window`` (samples) only changes the speed: it
+        pays when consecutive samples are close (a trajectory); give 1 for unrelated
+        configurations.
 
         The bounds, per shape pair: over windows of ``window`` consecutive samples, the
         swept bounding spheres — centre ``c(t_m)`` at the window's middle sample, radius
