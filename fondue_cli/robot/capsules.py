@@ -180,15 +180,15 @@ def collision_vertices(urdf: str | Path | None = None) -> dict[str, np.ndarray]:
             xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), float)
             rpy = np.array((origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split(), float)
             geometry = col.find("geometry")
-            mesh, box = geometry.find("mesh"), geometry.find("box")
+            mesh = geometry.find("mesh") if geometry is not None else None
+            box = geometry.find("box") if geometry is not None else None
             if mesh is not None:
                 uri = mesh.get("filename", "")
                 file = directory / uri[len(prefix):] if uri.startswith(prefix) else Path(uri)
                 v = read_stl(file)
-                if mesh.get("scale"):
-                    v = v * np.array(mesh.get("scale").split(), float)
+                v = v * np.array(mesh.get("scale", "1 1 1").split(), float)
             elif box is not None:
-                half = 0.5 * np.array(box.get("size").split(), float)
+                half = 0.5 * np.array(box.get("size", "").split(), float)
                 signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
                 v = signs * half
             else:
@@ -196,7 +196,7 @@ def collision_vertices(urdf: str | Path | None = None) -> dict[str, np.ndarray]:
                                  "geometry is read")
             points.append(v @ _rpy_matrix(rpy).T + xyz)
         if points:
-            out[link.get("name")] = np.vstack(points)
+            out[link.get("name", "")] = np.vstack(points)
     return out
 
 
@@ -274,7 +274,7 @@ def fit_capsule(link: str, vertices: np.ndarray, starts: int = 4) -> Capsule:
     from scipy.optimize import minimize
 
     v = np.asarray(vertices, float)
-    best_x, best_v = None, math.inf
+    best_x, best_v = np.zeros(6), math.inf
     for x0 in _scan(v, starts):
         z0 = np.append(x0, _segment_distances(v, x0[:3], x0[3:]).max())
         res = minimize(_capsule_volume, z0, jac=True, method="SLSQP",

@@ -120,7 +120,8 @@ class Table:
         """From anything with ``center``, ``size`` and ``height`` (a recipe scene's table)."""
         if table is None:
             return None
-        return cls(float(table.height), tuple(map(float, table.center)), tuple(map(float, table.size)))
+        (cx, cy), (sx, sy) = (map(float, v) for v in (table.center, table.size))
+        return cls(float(table.height), (cx, cy), (sx, sy))
 
 
 @dataclass(frozen=True)
@@ -542,7 +543,7 @@ class CollisionModel:
 
     def _table_outline(self) -> tuple[np.ndarray, np.ndarray]:
         """The table's centre and size (x, y): given, or the bases and 1.2 m around them."""
-        t = self.table
+        t = self.table if self.table is not None else Table()
         bases = np.array([self.arm_models[a].base.translation for a in self.arms])
         lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
         center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)

@@ -137,8 +137,8 @@ def _segment_box_depth(P: np.ndarray, Q: np.ndarray, half: np.ndarray) -> np.nda
     d = Q - P
     zero = np.zeros_like(d[0])
     scale = 1e-12 * (1.0 + _dot(d, d))
-    for n in ((zero, d[2], -d[1]), (-d[2], zero, d[0]), (d[1], -d[0], zero)):  # d × e_k
-        n = np.array(n)
+    for components in ((zero, d[2], -d[1]), (-d[2], zero, d[0]), (d[1], -d[0], zero)):  # d × e_k
+        n = np.array(components)
         norm = np.sqrt(_dot(n, n))
         ok = norm > scale
         n = n / np.where(ok, norm, 1.0)
