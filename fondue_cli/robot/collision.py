@@ -755,8 +755,9 @@ class CollisionModel:
         ``ρ + max_t |c(t) − c(t_m)|`` — give ``|c_a − c_b| − R_a − R_b`` (for a fixed box, the
         distance from ``c_a`` to the box minus ``R_a``), a lower bound for every sample of the
         window. Only in windows where it is below ``threshold`` is each sample computed
-        exactly (closed form for capsule–capsule and capsule–box; for the other pairs,
-        bounds from bounding capsules and boxes and then coal).
+        exactly (closed form for capsule–capsule and capsule–box, golden-section search for
+        capsule–cylinder; for the other pairs, bounds from bounding capsules and boxes and
+        then coal).
         """
         arrays = {a: np.asarray(qs[a], float) for a in self.arms if a in qs}
         missing = [a for a in self.arms if a not in arrays]
