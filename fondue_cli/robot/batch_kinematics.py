@@ -58,10 +58,3 @@ class Chain:
                 R[j, :, k] = Rp[:, 0] * M[0] + Rp[:, 1] * M[1] + Rp[:, 2] * M[2]
         return R, p
 
-
-def transform_points(R: np.ndarray, p: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``p + R x`` for frames ``R`` (3, 3, n), ``p`` (3, n) and local points ``x`` (m, 3):
-    world points (3, n, m)."""
-    x = np.asarray(points, float)
-    return (p[:, :, None] + R[:, 0, :, None] * x[:, 0] + R[:, 1, :, None] * x[:, 1]
-            + R[:, 2, :, None] * x[:, 2])
