@@ -6,8 +6,8 @@ that contains every vertex of a link's collision geometry contains its convex hu
 the distance between two capsules is a segment–segment distance minus the two radii:
 cheap, exact and smooth, which is why the collision model
 (:mod:`fondue_cli.robot.collision`) checks the arms with them instead of the URDF's
-meshes (with coal, in one run of benchmarks/collision.py: a mesh–mesh pair 350 µs, a
-mesh–primitive pair 50–100 µs, a capsule pair 0.2 µs; closed form in numpy, less).
+meshes (with coal, in runs of benchmarks/collision.py: a mesh–mesh pair 270–350 µs, a
+mesh–primitive pair 23–100 µs, a capsule pair 0.2 µs; in closed form in numpy, less).
 
 **The geometry.** The URDF of ``example-robot-data`` (:mod:`.panda`) gives each of
 ``panda_link0`` … ``panda_link7`` and ``panda_hand`` a collision mesh (STL, every vertex on

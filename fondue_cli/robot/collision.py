@@ -32,7 +32,8 @@ several shapes (a pot and its handle) d is the smallest over its shape pairs.
 arm after arm, each with its base placement) and a Pinocchio ``GeometryModel`` of coal
 primitives (``Capsule``, ``Sphere``, ``Box``, ``Cylinder``), one ``computeDistances`` for
 every checked shape pair (GJK/EPA tolerance 1e-12). (A ``GeometryModel`` per arm and coal
-calls from Python for the pairs across arms is 3x slower: benchmarks/collision.py.) The
+calls from Python for the pairs across arms is 3 to 14 times slower per configuration in
+two runs of benchmarks/collision.py.) The
 linearisation of a pair's distance with witness points ``p_a`` (on a), ``p_b`` (on b) and
 unit normal ``n`` from a to b (``p_b − p_a = d n``)::
 
@@ -56,7 +57,8 @@ capsule inside a cylinder) after a tighter bound from bounding capsules and boxe
 distance below the threshold is therefore always exact (it equals
 :meth:`~CollisionModel.distances` to 1e-10 m); one at or above it may be a lower bound.
 On benchmarks/collision.py's 5 s two-arm plan (5,001 samples, 250 pairs) the sweep exact
-below 5 cm takes 0.09 s, 5,000 times less than the URDF meshes would.
+below 5 cm takes 0.06–0.09 s (two runs on 2 shared cores), 3,400–5,300 times less than the
+URDF meshes would.
 
 Coal's penetration depth against a cylinder is not the shortest separating translation when
 the other shape's core is inside the cylinder (measured: up to 3 cm too deep for a sphere
