@@ -31,31 +31,39 @@ several shapes (a pot and its handle) d is the smallest over its shape pairs.
 :meth:`~CollisionModel.jacobians`): one Pinocchio model of all arms (their 7 joints each,
 arm after arm, each with its base placement) and a Pinocchio ``GeometryModel`` of coal
 primitives (``Capsule``, ``Sphere``, ``Box``, ``Cylinder``), one ``computeDistances`` for
-every checked shape pair (GJK/EPA tolerance 1e-10). The linearisation of a pair's distance
-with witness points ``p_a`` (on a), ``p_b`` (on b) and unit normal ``n`` from a to b
-(``p_b − p_a = d n``)::
+every checked shape pair (GJK/EPA tolerance 1e-12). (A ``GeometryModel`` per arm and coal
+calls from Python for the pairs across arms is 3 to 14 times slower per configuration in
+two runs of benchmarks/collision.py.) The
+linearisation of a pair's distance with witness points ``p_a`` (on a), ``p_b`` (on b) and
+unit normal ``n`` from a to b (``p_b − p_a = d n``)::
 
     ∂d/∂q = nᵀ (J_b(p_b) − J_a(p_a)),    J_x(p) = J_v,x − [p − o_x]× J_ω,x
 
 with ``J_v, J_ω`` the joint Jacobian (``LOCAL_WORLD_ALIGNED``) of the joint that carries the
 body, ``o_x`` its origin: the velocity of the material point of x at p. It holds where the
 witness points are unique (almost everywhere); at a flat contact (parallel faces) d is only
-directionally differentiable.
+directionally differentiable. Against a cylinder, coal places the witness points on the
+curved side to about 1e-6 m, so ∂d/∂q is good to a few 1e-6 m/rad there (exact to
+rounding for capsules, spheres and boxes).
 
 **A trajectory** (:meth:`~CollisionModel.sweep`): batched forward kinematics
 (:mod:`.batch_kinematics`) and numpy distances over every sample at once, exact where it
-matters. Per shape pair and sample, a cheap lower bound first — bounding spheres
-``|c_a − c_b| − ρ_a − ρ_b``; for a box, the distance from the capsule's centre to the box
-minus its bounding radius — and only where that bound is below ``threshold`` the exact
-distance: closed form for capsule–capsule and capsule–box (:mod:`.distance`), coal for the
-rest (cylinders, box–box) after a tighter bound from bounding capsules and boxes. A
+matters. Per shape pair and window of consecutive samples, a lower bound first, from
+bounding spheres swept over the window (for a fixed box or cylinder, from the distance to
+its box); only in windows where it is below ``threshold`` every sample exactly: closed form
+for capsule–capsule and capsule–box, a golden-section search for capsule–cylinder
+(:mod:`.distance`), coal for the rest (box–box, cylinder–cylinder, box–cylinder, and a
+capsule inside a cylinder) after a tighter bound from bounding capsules and boxes. A
 distance below the threshold is therefore always exact (it equals
-:meth:`~CollisionModel.distances`); one at or above it may be a lower bound.
+:meth:`~CollisionModel.distances` to 1e-10 m); one at or above it may be a lower bound.
+On benchmarks/collision.py's 5 s two-arm plan (5,001 samples, 250 pairs) the sweep exact
+below 5 cm takes 0.06–0.09 s (two runs on 2 shared cores), 3,400–5,300 times less than the
+URDF meshes would.
 
 Coal's penetration depth against a cylinder is not the shortest separating translation when
-the other shape's core is inside the cylinder (measured: up to 2 cm too deep for a sphere
-whose centre is inside); apart, and in shallow contact, it is exact. The model reports
-coal's number.
+the other shape's core is inside the cylinder (measured: up to 3 cm too deep for a sphere
+whose centre is inside a 10 cm cylinder); apart, and in shallow contact, it is exact. The
+model reports coal's number.
 """
 
 from __future__ import annotations
@@ -85,7 +93,7 @@ Shape = Mapping[str, Any]
 
 FINGERS: tuple[str, str] = ("panda_leftfinger", "panda_rightfinger")
 HAND: tuple[str, ...] = ("panda_hand",) + FINGERS
-TOLERANCE = 1e-10  # GJK and EPA tolerance of every coal distance (m)
+TOLERANCE = 1e-12  # GJK and EPA tolerance of every coal distance (m)
 TABLE_MARGIN = 1.2  # m: the default table reaches this far beyond the bases (as the simulator's)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -108,6 +116,14 @@ class Table:
     center: tuple[float, float] | None = None
     size: tuple[float, float] | None = None
     thickness: float = 0.05
+
+    @classmethod
+    def of(cls, table: Any) -> Table | None:
+        """From anything with ``center``, ``size`` and ``height`` (a recipe scene's table)."""
+        if table is None:
+            return None
+        (cx, cy), (sx, sy) = (map(float, v) for v in (table.center, table.size))
+        return cls(float(table.height), (cx, cy), (sx, sy))
 
 
 @dataclass(frozen=True)
@@ -219,8 +235,9 @@ class Sweep:
     ``distances`` (N, P): per sample and checked pair, exact where below ``threshold``,
     otherwise a lower bound at or above it. ``min_distance`` (N,) and ``closest`` (N,) are
     each sample's smallest distance and the index of its pair; ``minimum`` at ``sample`` for
-    ``pair`` the overall smallest. ``exact`` counts the shape pairs computed exactly by each
-    narrow phase (``capsule-capsule``, ``capsule-box``, ``coal``) out of ``shape_pairs``.
+    ``pair`` the overall smallest. ``exact`` counts the shape pairs × samples computed exactly
+    by each narrow phase (``capsule-capsule``, ``capsule-box``, ``capsule-cylinder``,
+    ``coal``) out of ``shape_pairs`` (all shape pairs × samples).
     """
 
     pairs: tuple[Pair, ...]
@@ -307,8 +324,11 @@ class _Piece:
         return self.p - axis, self.p + axis, r
 
     def bounding_radius(self) -> float:
+        """The radius of the smallest sphere about the centre that contains the shape."""
         if self.kind == _CAPSULE:
             return float(self.half[2] + self.radius)
+        if self.kind == _CYLINDER:
+            return float(np.hypot(self.radius, self.half[2]))
         return float(np.linalg.norm(self.half))
 
 
@@ -325,7 +345,7 @@ def _axis_frame(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _shape_pieces(shape: Shape, R: np.ndarray, p: np.ndarray, what: str) -> tuple[int, float, np.ndarray, Any]:
+def _shape(shape: Shape, what: str) -> tuple[int, float, np.ndarray, Any]:
     """(kind, radius, half, coal geometry) of a shape dict, with a clear error when malformed."""
     kind = shape.get("type") if isinstance(shape, Mapping) else None
 
@@ -457,20 +477,17 @@ class CollisionModel:
             X_obj = self._tool[h.arm] * pin.SE3(quat.to_matrix(h.orientation), np.asarray(h.position, float))
             body = _Body(f"held '{h.name}' (arm '{h.arm}')", "held", h.arm, h.name)
             for shape, X in self._shapes(h.shape, h.parts, X_obj, f"held '{h.name}'"):
-                kind, r, half, geometry = _shape_pieces(shape, X.rotation, X.translation, f"held '{h.name}'")
+                kind, r, half, geometry = _shape(shape, f"held '{h.name}'")
                 add(body, 1 + 7 * k + 6, X, kind, r, half, geometry)
         for o in self.objects:
             X_obj = pin.SE3(quat.to_matrix(o.orientation), np.asarray(o.position, float))
             body = _Body(f"object '{o.name}'", "object", None, o.name)
             for shape, X in self._shapes(o.shape, o.parts, X_obj, f"object '{o.name}'"):
-                kind, r, half, geometry = _shape_pieces(shape, X.rotation, X.translation, f"object '{o.name}'")
+                kind, r, half, geometry = _shape(shape, f"object '{o.name}'")
                 add(body, 0, X, kind, r, half, geometry)
         if self.table is not None:
             t = self.table
-            bases = np.array([self.arm_models[a].base.translation for a in self.arms])
-            lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
-            center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)
-            size = np.asarray(t.size if t.size is not None else hi - lo, float)
+            center, size = self._table_outline()
             full = np.array([size[0], size[1], t.thickness])
             X = pin.SE3(np.eye(3), np.array([center[0], center[1], t.height - 0.5 * t.thickness]))
             add(_Body("the table", "table", None, "table"), 0, X, _BOX, 0.0, 0.5 * full, coal.Box(*full))
@@ -561,15 +578,21 @@ class CollisionModel:
         self.pairs: tuple[Pair, ...] = tuple(Pair(B[i].name, B[j].name) for i, j in pairs)
         self.excluded: tuple[Exclusion, ...] = tuple(excluded)
 
+    def _table_outline(self) -> tuple[np.ndarray, np.ndarray]:
+        """The table's centre and size (x, y): given, or the bases and 1.2 m around them."""
+        t = self.table if self.table is not None else Table()
+        bases = np.array([self.arm_models[a].base.translation for a in self.arms])
+        lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
+        center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)
+        size = np.asarray(t.size if t.size is not None else hi - lo, float)
+        return center, size
+
     def _standing_on_table(self) -> set[str]:
         """Arms whose base stands upright on the table's top, inside its outline."""
         if self.table is None:
             return set()
         t = self.table
-        bases = np.array([self.arm_models[a].base.translation for a in self.arms])
-        lo, hi = bases[:, :2].min(0) - TABLE_MARGIN, bases[:, :2].max(0) + TABLE_MARGIN
-        center = np.asarray(t.center if t.center is not None else 0.5 * (lo + hi), float)
-        size = np.asarray(t.size if t.size is not None else hi - lo, float)
+        center, size = self._table_outline()
         out = set()
         for arm in self.arms:
             base = self.arm_models[arm].base
@@ -706,8 +729,8 @@ class CollisionModel:
         d = self._compute(qv)
         pin.computeJointJacobians(self._model, self._data, qv)
         rows, dist, Js, pa_l, pb_l, n_l = [], [], [], [], [], []
-        mins = np.minimum.reduceat(d, self._starts) if len(d) else d
-        for k in np.flatnonzero(mins < threshold).tolist():  # only the near pairs' witnesses
+        body = np.minimum.reduceat(d, self._starts) if len(d) else d
+        for k in np.nonzero(body < threshold)[0]:
             lo = self._starts[k]
             hi = self._starts[k + 1] if k + 1 < len(self._starts) else len(d)
             s = lo + int(np.argmin(d[lo:hi]))
@@ -715,7 +738,7 @@ class CollisionModel:
             u, v = self._shape_pairs[s]
             J = n @ (self._point_jacobian(self._pieces[v].anchor, pb)
                      - self._point_jacobian(self._pieces[u].anchor, pa))
-            rows.append(k)
+            rows.append(int(k))
             dist.append(d[s])
             Js.append(J)
             pa_l.append(pa)
@@ -782,15 +805,18 @@ class CollisionModel:
 
         ``qs``: arm -> (N, 7) joint positions (an arm that stands still may give (7,)).
         Exact below ``threshold`` (m), a lower bound at or above it; ``threshold=math.inf``
-        computes every distance exactly.
+        computes every distance exactly. ``window`` (samples) only changes the speed: it
+        pays when consecutive samples are close (a trajectory); give 1 for unrelated
+        configurations.
 
         The bounds, per shape pair: over windows of ``window`` consecutive samples, the
         swept bounding spheres — centre ``c(t_m)`` at the window's middle sample, radius
         ``ρ + max_t |c(t) − c(t_m)|`` — give ``|c_a − c_b| − R_a − R_b`` (for a fixed box, the
         distance from ``c_a`` to the box minus ``R_a``), a lower bound for every sample of the
         window. Only in windows where it is below ``threshold`` is each sample computed
-        exactly (closed form for capsule–capsule and capsule–box; for the other pairs,
-        bounds from bounding capsules and boxes and then coal).
+        exactly (closed form for capsule–capsule and capsule–box, golden-section search for
+        capsule–cylinder; for the other pairs, bounds from bounding capsules and boxes and
+        then coal).
         """
         arrays = {a: np.asarray(qs[a], float) for a in self.arms if a in qs}
         missing = [a for a in self.arms if a not in arrays]
