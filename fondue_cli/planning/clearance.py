@@ -66,12 +66,14 @@ def scene_model(task: m.Task, arms: Mapping[str, PandaModel] | None = None, *,
                 objects: Iterable[Obstacle] | None = None, table: Table | float | None = None,
                 held: Iterable[Held] = (), grasps: Iterable[tuple[str, str]] = (),
                 allowed: Iterable[tuple[str, str]] = ()) -> CollisionModel:
-    """The collision model of ``task`` (module docstring); a recipe passes its scene's
-    ``objects`` (with their parts), its table, what the hands hold and what a step allows."""
+    """The collision model of ``task`` (module docstring), with the contacts it allows
+    (``allow_contact``); a recipe passes its scene's ``objects`` (with their parts), its
+    table, what the hands hold, what they grasp and what a step allows besides."""
     if objects is None:
         objects = [o for o in (Obstacle.of(x) for x in task.objects.values()) if o is not None]
     return CollisionModel(arms if arms is not None else task_arms(task), objects,
-                          table if table is not None else table_height(task), held, grasps, allowed)
+                          table if table is not None else table_height(task), held, grasps,
+                          tuple(task.allowed) + tuple(allowed))
 
 
 class SceneClearance:

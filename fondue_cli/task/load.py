@@ -21,7 +21,7 @@ from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
 from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.constraints import ConstraintReader
-from fondue_cli.task.poses import read_objects, read_orientation, read_pose
+from fondue_cli.task.poses import read_contacts, read_objects, read_orientation, read_pose
 from fondue_cli.task.reach import check_reach as reach
 from fondue_cli.task.reach import home_pose
 from fondue_cli.task.reader import Reader
@@ -101,11 +101,13 @@ class _TaskBuilder:
         if ctx is None:
             top = r.mapping(
                 root, "the task file", required=("fondue", "duration", "arms"),
-                optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects"),
+                optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects",
+                          "allow_contact"),
             )
         else:  # a recipe's motion step: the scene gives objects and bases, the recipe defaults
             top = r.mapping(root, "the motion", required=("duration", "arms"),
-                            optional=("name", "dt", "system", "planner", "constraints", "tracking"))
+                            optional=("name", "dt", "system", "planner", "constraints", "tracking",
+                                      "allow_contact"))
             if top is not None:
                 top = YMap(top.mark, {**{k: v for k, v in ctx.defaults.items() if k not in top},
                                       **top.entries}, dict(top.key_marks))
@@ -123,7 +125,7 @@ class _TaskBuilder:
         dt = r.number(top.get("dt"), "dt", positive=True, unit="s") if "dt" in top else DEFAULT_DT
         system = (r.string(top.get("system"), "system", SYSTEMS) if "system" in top
                   else "double_integrator")
-        knot_dt, weight = self._planner(top.get("planner"))
+        knot_dt, weight, clearance = self._planner(top.get("planner"))
         self._timing(top, duration, dt, knot_dt)
         self.objects = read_objects(r, top.get("objects")) if ctx is None else ctx.objects
         arms = self._arms(top.get("arms"), system)
@@ -132,26 +134,30 @@ class _TaskBuilder:
         if arms is not None:
             reader.check_ends(arms, constraints)
         tracking = self._tracking(top.get("tracking"))
+        allowed = read_contacts(r, top.get("allow_contact"), self.objects, self.arm_names) \
+            if "allow_contact" in top else ()
         if None in (name, duration, dt, system, knot_dt, weight, tracking) or arms is None:
             return None
         return m.Task(
             file=self.file, name=name, duration=duration, dt=dt, system=system, knot_dt=knot_dt,
             control_weight=weight, arms=arms, constraints=tuple(constraints), tracking=tracking,
-            objects=self.objects, text=self.text,
+            objects=self.objects, text=self.text, clearance=clearance, allowed=allowed,
         )
 
-    def _planner(self, node: YNode | None) -> tuple[float | None, float | None]:
+    def _planner(self, node: YNode | None) -> tuple[float | None, float | None, float | None]:
         r = self.r
         if node is None:
-            return DEFAULT_KNOT_DT, DEFAULT_CONTROL_WEIGHT
-        pm = r.mapping(node, "planner", optional=("knot_dt", "control_weight"))
+            return DEFAULT_KNOT_DT, DEFAULT_CONTROL_WEIGHT, None
+        pm = r.mapping(node, "planner", optional=("knot_dt", "control_weight", "clearance"))
         if pm is None:
-            return None, None
+            return None, None, None
         knot_dt = (r.number(pm.get("knot_dt"), "planner.knot_dt", positive=True, unit="s")
                    if "knot_dt" in pm else DEFAULT_KNOT_DT)
         weight = (r.number(pm.get("control_weight"), "planner.control_weight", positive=True)
                   if "control_weight" in pm else DEFAULT_CONTROL_WEIGHT)
-        return knot_dt, weight
+        clearance = (r.number(pm.get("clearance"), "planner.clearance", lo=0.0, hi=0.5, unit="m")
+                     if "clearance" in pm else None)
+        return knot_dt, weight, clearance
 
     def _timing(self, top: YMap, duration: float | None, dt: float | None, knot_dt: float | None) -> None:
         """knot_dt must be a whole multiple of dt and divide the duration."""

@@ -289,6 +289,7 @@ class SceneObject:
     orientation: np.ndarray
     shape: dict | None = None
     mark: Mark | None = None
+    clearance: float | None = None  # m: what every body keeps from this one (None: the task's)
 
 
 #: The trackers a task (``tracking.controller``) or ``--controller`` may name: joint velocities
@@ -326,6 +327,9 @@ class Task:
     tracking: Tracking
     objects: dict[str, SceneObject]
     text: str = ""  # the file as read, for logs
+    clearance: float | None = None  # m: planner.clearance (None: the planner's default, 2 cm)
+    #: pairs of names that may touch (``allow_contact``): objects, ``table``, arms, ``arm:hand``...
+    allowed: tuple[tuple[str, str], ...] = ()
 
     @property
     def K(self) -> int:

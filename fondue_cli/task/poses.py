@@ -6,6 +6,7 @@ and what would be right (docs/task-format.md, "Poses and orientations").
 
 from __future__ import annotations
 
+import difflib
 import math
 
 import numpy as np
@@ -26,15 +27,20 @@ def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
         return out
     for name in om.keys():
         item = r.mapping(om.get(name), f"object '{name}'", required=("position",),
-                         optional=("orientation", "shape"))
+                         optional=("orientation", "shape", "clearance"))
         if item is None:
             continue
         p = r.vector(item.get("position"), f"objects.{name}.position", unit="m")
         q = read_orientation(r, item.get("orientation"), f"objects.{name}.orientation") \
             if "orientation" in item else np.array([1.0, 0, 0, 0])
         shape = read_shape(r, item.get("shape"), name) if "shape" in item else None
+        clearance = (r.number(item.get("clearance"), f"objects.{name}.clearance", lo=0.0, hi=0.5, unit="m")
+                     if "clearance" in item else None)
+        if "clearance" in item and "shape" not in item:
+            r.error(f"objects.{name}.clearance: the object has no shape to keep clear of",
+                    item.get("clearance"), "give it a shape, or drop its clearance")
         if p is not None and q is not None:
-            out[name] = m.SceneObject(name, p, q, shape, item.mark)
+            out[name] = m.SceneObject(name, p, q, shape, item.mark, clearance)
     return out
 
 
@@ -193,3 +199,53 @@ def _rate(r: Reader, node: YNode | None, what: str, allow_free: bool, unit: str
         return False
     v = r.vector(node, what, unit=unit)
     return False if v is None else v
+
+
+#: What a contact may name besides objects and arms: the table, and parts of an arm.
+ARM_PARTS = ("hand", "fingers") + tuple(f"panda_link{i}" for i in range(8)) + (
+    "panda_hand", "panda_leftfinger", "panda_rightfinger")
+
+
+def read_contacts(r: Reader, node: YNode | None, objects: dict[str, m.SceneObject],
+                  arms: list[str]) -> tuple[tuple[str, str], ...]:
+    """``allow_contact``: pairs of names that may touch — a list of pairs, or one pair as a
+    flat list of two names (``allow_contact: [spatula, caquelon]``). A name is an object, an
+    arm (all its links), ``table``, or ``ARM:PART`` with PART one of :data:`ARM_PARTS`
+    (``right:hand`` is the hand and both fingers)."""
+    seq = r.sequence(node, "allow_contact")
+    if seq is None:
+        return ()
+    items = list(seq.items)
+    if items and all(isinstance(x, YScalar) for x in items):  # one pair, flat
+        pairs = [seq]
+    else:
+        pairs = items
+    out = []
+    known = sorted(objects) + list(arms) + ["table"] + [f"{a}:{p}" for a in arms for p in ("hand", "fingers")]
+    for i, pair in enumerate(pairs):
+        ps = r.sequence(pair, f"allow_contact[{i}]")
+        if ps is None:
+            continue
+        if len(ps.items) != 2:
+            r.error(f"allow_contact[{i}] must name two things that may touch, not {len(ps.items)}", ps,
+                    "e.g. allow_contact: [spatula, caquelon], or a list of such pairs")
+            continue
+        names = []
+        for node_name in ps.items:
+            name = r.string(node_name, f"allow_contact[{i}]")
+            if name is None:
+                continue
+            arm, sep, part = name.partition(":")
+            ok = name in objects or name in arms or name == "table" or \
+                (sep and arm in arms and part in ARM_PARTS)
+            if not ok:
+                close = difflib.get_close_matches(name, known, n=1)
+                r.error(f"allow_contact[{i}]: '{name}' is neither an object, an arm, the table nor an "
+                        "arm's part", node_name,
+                        f"did you mean '{close[0]}'?" if close else
+                        f"name one of: {', '.join(known)} (or ARM:panda_linkN)")
+                continue
+            names.append(name)
+        if len(names) == 2:
+            out.append((names[0], names[1]))
+    return tuple(out)
