@@ -28,7 +28,7 @@ TASK = ROOT / "tasks" / "two-arms-meet.yaml"
 
 
 def _setup():
-    from fondue_cli.logs.synthetic import synthetic_run
+    from fondue_cli.run.synthetic import synthetic_run
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
 

@@ -176,16 +176,16 @@ def riccati_stage_us() -> float:
 
 def cycle_breakdown() -> None:
     """The run loop's cycle for one arm, piece by piece (reach from its start, no approach)."""
-    from fondue_cli.backends.joint_path import start_configuration
+    from fondue_cli.backends.base import TORQUE, RobotState
     from fondue_cli.geometry import quaternion as quat
+    from fondue_cli.logs.record import TRACK, ArmRecord
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.robot.model import PandaModel
-    from fondue_cli.run.record import TRACK, ArmRecord
     from fondue_cli.run.start import with_current_starts
     from fondue_cli.tracking import safety
     from fondue_cli.tracking.factory import make_tracker
+    from fondue_cli.tracking.joint_path import start_configuration
     from fondue_cli.tracking.reference import Reference
-    from fondue_cli.tracking.state import TORQUE, RobotState
 
     clock = time.perf_counter
     parts = ("read", "tracker step", "guard", "write", "record", "sim step", "contact")

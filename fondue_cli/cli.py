@@ -24,7 +24,7 @@ from fondue_cli.errors import FondueError  # noqa: E402
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "validate": ("fondue_cli.commands.validate", "validate", "Check task files and report every mistake."),
     "plan": ("fondue_cli.commands.plan", "plan", "Plan the optimal trajectory of a task."),
-    "sensor": ("fondue_cli.sensors.cli", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
+    "sensor": ("fondue_cli.commands.sensor", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
     "log": ("fondue_cli.commands.log", "log", "Inspect, repair, view and plot the MCAP logs of runs and plans."),
     "sweep": ("fondue_cli.commands.sweep", "sweep", "Run a recipe on perturbed scenes: its success rate."),
     "run": ("fondue_cli.commands.run", "run", "Plan and track a task or run a recipe: simulated Pandas (PyBullet) or real ones (franka)."),

@@ -22,7 +22,7 @@ def test_connect_and_read():
     from fondue_cli.backends.franka import FrankaBackend
     from fondue_cli.robot import panda
     from fondue_cli.robot.model import PandaModel
-    from fondue_cli.tracking.state import RobotState
+    from fondue_cli.backends.base import RobotState
 
     lines = []
     with Emulator(standard=True) as emu:  # fondue fci-sim's own address
@@ -64,7 +64,7 @@ def test_every_example_tracks_like_the_simulator(name):
     """The task's default tracker at 1 kHz through pylibfranka; the emulated robot adds gravity
     itself, limits the torque rate (1000 N m/s) and reports float32 states."""
     from fondue_cli.backends.fci.testing import Emulator
-    from fondue_cli.backends.franka import run_on_robots
+    from fondue_cli.run.robots import run_on_robots
     from fondue_cli.task.load import load_task
 
     path = str(TASKS / f"{name}.yaml")
@@ -98,7 +98,7 @@ def test_every_example_tracks_like_the_simulator(name):
 def test_velocity_control_and_the_mpc_tracker():
     """ik commands joint velocities (the robot's internal controller follows them), mpc torques."""
     from fondue_cli.backends.fci.testing import Emulator
-    from fondue_cli.backends.franka import run_on_robots
+    from fondue_cli.run.robots import run_on_robots
     from fondue_cli.task.load import load_task
 
     task = load_task(str(TASKS / "reach.yaml"))

@@ -1,6 +1,6 @@
 """A run killed with SIGKILL mid-motion: what its log still holds, for outside readers too.
 
-The run is a real process (``python -m fondue_cli.logs.synthetic``) feeding a real writer
+The run is a real process (``python -m fondue_cli.run.synthetic``) feeding a real writer
 process at 8x real time; the test kills it with SIGKILL after it reports enough samples.
 """
 
@@ -24,7 +24,7 @@ KILL_AFTER = 12_000  # samples fed before the kill (12 s of the run, 1.5 s of wa
 
 
 def _start(log: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "fondue_cli.logs.synthetic", str(log), "--pace", "8",
+    return subprocess.Popen([sys.executable, "-m", "fondue_cli.run.synthetic", str(log), "--pace", "8",
                              "--repeat", "10", *extra], stdout=subprocess.PIPE, text=True, cwd=ROOT, env=ENV,
                             start_new_session=True)
 

@@ -8,12 +8,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from fondue_cli.backends.base import TORQUE, VELOCITY, Command
 from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PANDA_LIMITS, PandaModel
 from fondue_cli.task.model import SceneObject, Tracking
 from fondue_cli.tracking import RobotState, make_tracker, safety
-from fondue_cli.tracking.state import TORQUE, VELOCITY, Command
 
 from test_tracking_units import rotating_reference
 
@@ -67,9 +67,9 @@ def test_contacts_name_the_bodies_and_the_table_under_the_base_is_not_one():
 
 def run_reference(controller: str, ref_builder, *, model_error: float = 0.0, push=None, steps=None):
     """Track a hand-made reference from its start (no planner), return errors."""
-    from fondue_cli.backends.joint_path import start_configuration
-    from fondue_cli.backends.model_error import perturb_inertias
     from fondue_cli.geometry import quaternion as quat
+    from fondue_cli.robot.model_error import perturb_inertias
+    from fondue_cli.tracking.joint_path import start_configuration
 
     with SimBackend([RIGHT], model_error=model_error) as sim:
         ref = ref_builder(sim.discretization)

@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.logs.record import HOLD, TRACK
 from fondue_cli.run.loop import run_task
-from fondue_cli.run.record import HOLD, TRACK
 from fondue_cli.run.report import build_report
 from fondue_cli.task.load import load_task, load_task_text
 

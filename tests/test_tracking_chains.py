@@ -17,10 +17,10 @@ import pinocchio as pin
 import pytest
 
 from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.logs.record import TRACK
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.run.loop import run_task
-from fondue_cli.run.record import TRACK
 from fondue_cli.run.report import build_report
 from fondue_cli.task.load import load_task_text
 from fondue_cli.tracking.posture import Posture

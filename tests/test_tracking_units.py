@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from fondue_cli.backends.base import TORQUE, VELOCITY, Command, Discretization, RobotState
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.geometry import sphere
@@ -17,9 +18,8 @@ from fondue_cli.tracking import safety
 from fondue_cli.tracking.lqr import axis_system, preview_weights, stationary_gain
 from fondue_cli.tracking.mpc import HorizonGains
 from fondue_cli.tracking.priority import Resolver, hierarchical
-from fondue_cli.tracking.reference import Discretization, Reference
+from fondue_cli.tracking.reference import Reference
 from fondue_cli.task.load import load_task_text
-from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
-"""Backends: where the commands go. :mod:`.base` the protocol (also for the Franka backend),
-:mod:`.sim` the PyBullet world, :mod:`.joint_path` the move to the plan's start,
-:mod:`.model_error` the ``--model-error`` perturbations."""
+"""Backends: where the commands go. :mod:`.base` the protocol and the words it shares with
+the run and the trackers (also for the Franka backend), :mod:`.sim` the PyBullet world,
+:mod:`.franka` real Pandas through pylibfranka, :mod:`.fci` the robots' FCI emulated."""
 
 from fondue_cli.quiet import quiet_c_output as _quiet
 

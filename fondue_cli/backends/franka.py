@@ -53,10 +53,8 @@ import pinocchio as pin
 from fondue_cli.errors import FondueError
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
-from fondue_cli.tracking.reference import Discretization
-from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
 
-from .base import Contact
+from .base import TORQUE, VELOCITY, BackendFault, Command, Contact, Discretization, RobotState
 
 _clock = time.perf_counter
 
@@ -79,25 +77,15 @@ TIMEOUT_CYCLE = 1.5
 _GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-class RobotFault(FondueError):
+class RobotFault(BackendFault):
     """The robot stopped the run: a reflex, a lost connection, a robot that stopped answering.
 
-    ``arm``, ``address``; ``kind`` (reflex, network, timeout, command, realtime); ``errors``
-    (the robot's error flags, for a reflex); ``robot_message`` (libfranka's words); ``t``
-    (control time, s); ``stopped``: whether the robot is known to have stopped itself.
+    A :class:`~.base.BackendFault` (exit code 4) whose ``message`` carries the robot's own
+    reason: ``arm``, ``address``; ``kind`` (reflex, network, timeout, command, control,
+    error); ``errors`` (the robot's error flags, for a reflex); ``robot_message``
+    (libfranka's words); ``t`` (control time, s); ``stopped``: whether the robot is known to
+    have stopped itself.
     """
-
-    def __init__(self, message: str, *, arm: str, address: str, kind: str, robot_message: str = "",
-                 errors: list[str] | None = None, t: float = 0.0, stopped: bool = False) -> None:
-        super().__init__(message, exit_code=4)
-        self.message = message
-        self.arm = arm
-        self.address = address
-        self.kind = kind
-        self.robot_message = robot_message
-        self.errors = list(errors or [])
-        self.t = t
-        self.stopped = stopped
 
 
 def _pylibfranka():
@@ -120,39 +108,6 @@ def is_loopback(address: str) -> bool:
                    for info in socket.getaddrinfo(address, None, socket.AF_INET))
     except (OSError, ValueError):
         return False
-
-
-def parse_robots(specs: tuple[str, ...] | list[str], arm_names: tuple[str, ...],
-                 defaults: dict[str, str | None] | None = None) -> dict[str, str]:
-    """``--robot NAME=ADDRESS`` options → {arm: address}, every arm of the task given once;
-    an arm without one takes the task's ``address:`` (``defaults``)."""
-    out: dict[str, str] = {}
-    for spec in specs:
-        name, sep, addr = spec.partition("=")
-        name, addr = name.strip(), addr.strip()
-        if not sep or not name or not addr:
-            raise FondueError(f"--robot {spec}: write NAME=ADDRESS, e.g. --robot {arm_names[0]}=172.16.0.2",
-                              exit_code=2)
-        if name not in arm_names:
-            raise FondueError(f"--robot {spec}: the task has no arm {name!r} (its arms: "
-                              f"{', '.join(arm_names)})", exit_code=2)
-        if name in out:
-            raise FondueError(f"--robot {name} is given twice", exit_code=2)
-        out[name] = addr
-    for n, addr in (defaults or {}).items():
-        if n not in out and addr:
-            out[n] = addr
-    missing = [n for n in arm_names if n not in out]
-    if missing:
-        example = " ".join(f"--robot {n}=ADDRESS" for n in missing)
-        raise FondueError(f"no robot address for arm{'s' if len(missing) > 1 else ''} "
-                          f"{', '.join(repr(n) for n in missing)}: give {example} or `address:` "
-                          "under the arm in the task (the FCI address of each arm's control box; "
-                          "`fondue fci-sim` prints the emulator's)", exit_code=2)
-    if len(set(out.values())) != len(out):
-        raise FondueError("two arms have the same robot address: each Panda has its own control box "
-                          "and address", exit_code=2)
-    return out
 
 
 def _reflex_errors(message: str) -> list[str]:
@@ -736,6 +691,14 @@ class FrankaBackend:
 
     # ------------------------------------------------------------------ figures
 
+    @property
+    def cycle_times(self) -> np.ndarray:
+        """Seconds from each cycle's state to the next (arm 0), one per step of the motion so
+        far (0 for the first); a read-only view."""
+        view = self._cycle[: self._steps]
+        view.flags.writeable = False
+        return view
+
     def realtime_figures(self, steps: slice | None = None) -> dict[str, Any]:
         """Cycle-time distribution, missed cycles and the robot's command success rate."""
         n = self._steps
@@ -816,198 +779,3 @@ def _tcp_fds(address: str) -> list[int]:
     except OSError:
         return []
     return robot_sockets(ip)
-
-
-# ---------------------------------------------------------------------- a run on the robots
-
-
-class _Capture:
-    """A run-loop Sink in front of the real one (or none): it keeps the record and the plan,
-    so that a run the robot ended (an exception out of the loop) still has its log and report."""
-
-    def __init__(self, inner) -> None:
-        self.inner = inner
-        self.every = inner.every if inner is not None else 1 << 62
-        self.record = None
-        self.plan = None
-        self.written = 0
-        self.closed = False
-
-    def begin(self, plan) -> None:
-        self.plan = plan
-        if self.inner is not None and hasattr(self.inner, "begin"):
-            self.inner.begin(plan)
-
-    def write(self, record, start: int, stop: int) -> None:
-        self.record = record
-        self.written = stop
-        if self.inner is not None:
-            self.inner.write(record, start, stop)
-
-    def event(self, record, event) -> None:
-        self.record = record
-        if self.inner is not None:
-            self.inner.event(record, event)
-
-    def close(self, record) -> None:
-        self.record = record
-        self.closed = True
-        if self.inner is not None:
-            self.inner.close(record)
-
-    def end_by_fault(self, fault: RobotFault, t: float) -> None:
-        """Flush what the loop had not written, log the robot's reason, close."""
-        record = self.record
-        if record is None or self.closed:
-            return
-        n = record.n
-        if n > self.written:
-            self.write(record, self.written, n)
-        e = record.add_event(t, "stop", fault.arm, fault.message)
-        self.event(record, e)
-        self.close(record)
-
-
-@dataclass
-class FrankaRun:
-    """A run on the robots: the loop's result, the report (run-report spec plus ``robots`` and
-    ``realtime``) and the fault that ended it, if any."""
-
-    result: Any
-    report: dict
-    fault: RobotFault | None
-    backend: FrankaBackend | None = None
-
-
-def run_on_robots(task, robots: dict[str, str], controller: str | None = None, *, realtime: str = "auto",
-                  recover: bool = False, model_error: float = 0.0, seed: int = 0, sink=None,
-                  log_file: str | None = None, log=None, on_cycle=None) -> FrankaRun:
-    """Plan ``task`` from where the robots are, move them to its start, track it, stop cleanly.
-
-    ``robots`` maps each of the task's arms to its address (:func:`parse_robots`). A
-    :class:`RobotFault` during the run ends it (the record up to then is kept, logged and
-    reported); with ``recover`` the faulted arm's reflex is cleared afterwards.
-    """
-    from fondue_cli.run.loop import RunResult, arm_models, run_task
-    from fondue_cli.run.record import TRACK
-    from fondue_cli.run.report import build_report
-
-    nominal = arm_models(task, 0.0)
-    backend = FrankaBackend(robots, nominal, dt=task.dt, realtime=realtime, recover=recover, log=log)
-    capture = _Capture(sink)
-    fault: RobotFault | None = None
-    result = None
-    kw = {"on_cycle": on_cycle} if on_cycle is not None else {}
-    try:
-        result = run_task(task, backend, controller, model_error=model_error, seed=seed, sink=capture, **kw)
-    except RobotFault as f:
-        fault = backend.fault or f
-    except KeyboardInterrupt:  # Ctrl-C: bring the arms to rest, finish, keep the log
-        fault = RobotFault(f"run interrupted (Ctrl-C) at t = {backend.time:.3f} s: the arms were "
-                           "brought to rest and their motions finished", arm="all",
-                           address="", kind="interrupted", t=backend.time, stopped=True)
-        fault.exit_code = 130
-    finally:
-        backend.close(recover=recover and fault is not None)
-    if fault is None and backend.fault is not None:  # failed while finishing
-        fault = backend.fault
-    record = capture.record
-    if result is None:
-        if record is None or capture.plan is None:  # before the motion: nothing to report
-            raise fault
-        capture.end_by_fault(fault, fault.t)
-        arm0 = next(iter(record.arms.values()))
-        phase = arm0.phase[: arm0.n]
-        tracked = int((phase == TRACK).sum())
-        cyc = backend._cycle[: min(backend._steps, len(phase))]
-        wall = float(cyc[phase[: len(cyc)] == TRACK].sum()) if len(cyc) else 0.0
-        result = RunResult(task, capture.plan, record, controller or task.tracking.controller,
-                           backend.name, model_error, ok=False, stopped=fault.stopped,
-                           reason=fault.message, duration_s=tracked * task.dt, wall_s=wall,
-                           stop_kind=fault.kind)
-    elif fault is not None:  # the loop ended, then finishing failed
-        result.ok = False
-        result.reason = fault.message
-        result.stop_kind = fault.kind
-    report = build_report(result, log_file)
-    arm0 = next(iter(result.record.arms.values()))
-    track = np.flatnonzero(arm0.phase[: arm0.n] == TRACK)
-    steps = slice(int(track[0]), int(track[-1]) + 1) if track.size else slice(0, 0)
-    report["robots"] = backend.robots_figures()
-    report["realtime"] = backend.realtime_figures(steps)
-    report["realtime"]["whole_run"] = {k: v for k, v in backend.realtime_figures().items()
-                                       if k in ("cycles", "cycle_us", "compute_us", "missed_cycles")}
-    if fault is not None:
-        report["fault"] = {"arm": fault.arm, "address": fault.address, "kind": fault.kind,
-                           "errors": fault.errors, "robot_message": fault.robot_message, "t": fault.t}
-    return FrankaRun(result, report, fault, backend)
-
-
-def format_realtime(report: dict) -> str:
-    """The 1 kHz loop's figures for people (after :func:`fondue_cli.run.report.format_summary`)."""
-    rt = report.get("realtime") or {}
-    lines = []
-    c, w = rt.get("cycle_us") or {}, rt.get("compute_us") or {}
-    if c.get("median") is not None and w.get("median") is not None:
-        lines.append(f"  1 kHz loop (tracked motion): cycle median {c['median']:.0f} µs / p99 "
-                     f"{c['p99']:.0f} / max {c['max']:.0f} µs; work per cycle median {w['median']:.0f} / "
-                     f"p99 {w['p99']:.0f} / max {w['max']:.0f} µs (budget {rt['budget_us']:.0f} µs, "
-                     f"{rt['over_budget_cycles']} over)")
-    for name, missed in (rt.get("missed_cycles") or {}).items():
-        rate = (rt.get("command_success_rate") or {}).get(name) or {}
-        lo = rate.get("min")
-        lines.append(f"  {name}: {missed} missed cycle{'s' if missed != 1 else ''}, command success "
-                     f"rate min {lo * 100:.0f} %" if lo is not None else
-                     f"  {name}: {missed} missed cycles")
-    if rt.get("scheduling"):
-        lines.append(f"  real-time scheduling: {rt['scheduling']} ({rt.get('scheduling_why')})")
-    return "\n".join(lines)
-
-
-def run_cli(task_file: str, *, robots: tuple[str, ...], controller: str | None, realtime: str,
-            recover: bool, model_error: float, seed: int, log_file: str | None, plot_file: str | None,
-            report_file: str | None, echo=print) -> None:
-    """``fondue run TASK --backend franka``: what the command does after parsing its options."""
-    import json
-
-    from fondue_cli.run.report import format_summary
-    from fondue_cli.task.load import load_task
-
-    if log_file and not log_file.endswith((".mcap", ".npz")):
-        raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
-    task = load_task(task_file)
-    addresses = parse_robots(robots, tuple(task.arms), {n: a.address for n, a in task.arms.items()})
-    sink = None
-    if log_file and log_file.endswith(".mcap"):
-        from fondue_cli.logs.run_sink import McapSink
-
-        sink = McapSink(log_file, task, info={"backend": "franka", "controller": controller,
-                                               "model_error": model_error,
-                                               "robots": ", ".join(f"{k}={v}" for k, v in addresses.items())})
-    run = run_on_robots(task, addresses, controller, realtime=realtime, recover=recover,
-                        model_error=model_error, seed=seed, sink=sink, log_file=log_file,
-                        log=lambda line: echo(line))
-    result, report = run.result, run.report
-    if log_file and log_file.endswith(".npz"):
-        result.record.save_npz(log_file)
-    if sink is not None:
-        path = sink.finish(report)
-        report["log"] = str(path)
-    if plot_file:
-        from fondue_cli.logs.plot import plot_result
-
-        plot_result(result, plot_file)
-    summary = format_summary(report)
-    extra = format_realtime(report)
-    if extra:  # the loop's figures with the others, before the "stopped:" line
-        head, sep, tail = summary.partition("\nstopped: ")
-        summary = head + "\n" + extra + (sep + tail if sep else "")
-    echo(summary)
-    if report_file:
-        with open(report_file, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
-    if run.fault is not None:
-        raise FondueError(f"run stopped: {run.fault.message}", exit_code=run.fault.exit_code)
-    if result.stopped:
-        raise FondueError(f"run stopped: {result.reason}", exit_code=4)

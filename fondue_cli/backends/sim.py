@@ -16,8 +16,8 @@ model has them locked; measured: one step then matches ABA of the locked model t
   position. A contact with penetration between an arm and anything but the table under its
   own base is a collision (:meth:`SimBackend.contact`);
 * ``model_error``: friction and torque noise on the joints
-  (:class:`~.model_error.JointDisturbance`; the controller's inertias are perturbed by the
-  run, :func:`~.model_error.perturb_inertias`);
+  (:class:`~fondue_cli.robot.model_error.JointDisturbance`; the controller's inertias are
+  perturbed by the run, :func:`~fondue_cli.robot.model_error.perturb_inertias`);
 * pushes (:meth:`SimBackend.push`): an external force on the tool for a while.
 """
 
@@ -35,11 +35,9 @@ from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
-from fondue_cli.tracking.reference import Discretization
-from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
+from fondue_cli.robot.model_error import JointDisturbance
 
-from .base import Contact
-from .model_error import JointDisturbance
+from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [10, 11]

@@ -134,7 +134,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     try:
         checks.append(_item(f"{who}: libfranka connection", OK,
                             f"real-time scheduling {backend.realtime} ({backend.realtime_why})"))
-        diff = backend.arms[0].gravity_difference
+        diff = backend.robots_figures()[name]["gravity_model_difference_nm"]
         out["gravity_model_difference_nm"] = diff
         checks.append(_item(f"{who}: dynamics model", OK if diff is not None and diff < 0.5 else WARN,
                             f"libfranka's gravity torques and fondue's differ by {diff:.2e} N m at the "
@@ -154,10 +154,10 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
 
 def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
+    from fondue_cli.backends.base import VELOCITY, Command, RobotState
     from fondue_cli.backends.franka import RobotFault
-    from fondue_cli.backends.joint_path import JointPath
     from fondue_cli.robot import panda
-    from fondue_cli.tracking.state import VELOCITY, Command, RobotState
+    from fondue_cli.tracking.joint_path import JointPath
 
     st = RobotState()
     backend.read(0, st)
@@ -193,7 +193,7 @@ def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
         return {"error": f.message}
     fig = backend.realtime_figures(slice(2, None))  # after the start (libfranka's handshake)
     moved = float(np.abs(st.q[j] - q0[j]))
-    name = backend.arms[0].name
+    name = backend.arm_names[0]
     missed = fig["missed_cycles"][name]
     rate = fig["command_success_rate"][name]["min"]
     status = OK if err < 0.01 and missed == 0 else WARN

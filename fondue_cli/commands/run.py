@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small solves are 8-100x slower threaded
@@ -72,50 +71,17 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         if gui:
             raise FondueError("--gui is the simulator's window; it has no meaning with --backend franka",
                               exit_code=2)
-        from fondue_cli.backends.franka import run_cli
+    else:
+        if robots or recover or realtime != "auto":
+            raise FondueError("--robot, --realtime and --recover are options of --backend franka", exit_code=2)
+        if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
+            from fondue_cli.commands.run_recipe import run_recipe
 
-        return run_cli(task_file, robots=robots, controller=controller, realtime=realtime,
-                       recover=recover, model_error=model_error, seed=seed, log_file=log_file,
-                       plot_file=plot_file, report_file=report_file, echo=click.echo)
-    if robots or recover or realtime != "auto":
-        raise FondueError("--robot, --realtime and --recover are options of --backend franka", exit_code=2)
-    if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
-        from fondue_cli.commands.run_recipe import run_recipe
+            return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
+                              log_file=log_file, plot_file=plot_file, report_file=report_file,
+                              from_step=from_step, resume=resume, thermometer=thermometer)
+    from fondue_cli.run.session import run_file
 
-        return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
-                          log_file=log_file, plot_file=plot_file, report_file=report_file,
-                          from_step=from_step, resume=resume, thermometer=thermometer)
-    from fondue_cli.backends.sim import ArmSpec, SimBackend
-    from fondue_cli.run.loop import run_task
-    from fondue_cli.run.report import build_report, format_summary
-    from fondue_cli.task.load import load_task
-
-    if log_file and not log_file.endswith((".mcap", ".npz")):
-        raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
-    task = load_task(task_file)
-    sink = None
-    if log_file and log_file.endswith(".mcap"):
-        from fondue_cli.logs.run_sink import McapSink
-
-        sink = McapSink(log_file, task, info={"backend": backend, "controller": controller,
-                                               "model_error": model_error})
-    specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
-    with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
-                    model_error=model_error, seed=seed) as sim:
-        result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)
-    if log_file and log_file.endswith(".npz"):
-        result.record.save_npz(log_file)
-    report = build_report(result, log_file)
-    if sink is not None:
-        sink.finish(report)
-    if plot_file:
-        from fondue_cli.logs.plot import plot_result
-
-        plot_result(result, plot_file)
-    click.echo(format_summary(report))
-    if report_file:
-        with open(report_file, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
-    if result.stopped:
-        raise FondueError(f"run stopped: {result.reason}", exit_code=4)
+    run_file(task_file, backend=backend, controller=controller, model_error=model_error, seed=seed,
+             log_file=log_file, plot_file=plot_file, report_file=report_file, gui=gui, robots=robots,
+             realtime=realtime, recover=recover, echo=click.echo)

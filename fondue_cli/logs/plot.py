@@ -9,17 +9,23 @@ CI artefacts:
 * temperatures (°C) against time, when the log has any.
 
 Steps (started, failed) are marked on the time axes. :func:`plot_log` reads a log file;
-:func:`plot_result` draws a :class:`~fondue_cli.run.loop.RunResult` straight from its record.
+:func:`plot_run` draws a run straight from its :class:`~fondue_cli.logs.record.RunRecord`
+and its plan.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fondue_cli.logs.load import ArmData, LogData
+from fondue_cli.logs.record import TRACK, RunRecord
 from fondue_cli.robot import panda
+
+if TYPE_CHECKING:
+    from fondue_cli.planning.plan import Plan
 
 ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
 
@@ -33,27 +39,25 @@ def plot_log(log: str | Path, out: str | Path) -> LogData:
     return data
 
 
-def plot_result(result, out: str | Path) -> None:
+def plot_run(record: RunRecord, plan: Plan, out: str | Path) -> None:
     """Draw a finished run (``fondue run --plot``) without writing a log first."""
-    plot_data(data_from_result(result), out)
+    plot_data(data_from_record(record, plan), out)
 
 
-def data_from_result(result) -> LogData:
-    """A :class:`RunResult`'s record as :class:`LogData` (the run's time axis, world frame)."""
-    from fondue_cli.run.record import TRACK
-
+def data_from_record(record: RunRecord, plan: Plan) -> LogData:
+    """A run's record (of ``plan``) as :class:`LogData` (the run's time axis, world frame)."""
     arms = {}
-    for name, rec in result.record.arms.items():
+    for name, rec in record.arms.items():
         a = rec.arrays()
         tracked = a["phase"] != 0  # the approach has no task-space target
-        ap = result.plan.arms[name]
+        ap = plan.arms[name]
         arms[name] = ArmData(
             t=a["t"], q=a["q"], dq=a["dq"], tau=a["tau"],
             t_error=a["t"][tracked], error=np.stack([a["position_error"], a["orientation_error"]], 1)[tracked],
             t_pose=a["t"][tracked], position=a["p"][tracked], t_target=a["t"][a["phase"] == TRACK],
             target=a["p_ref"][a["phase"] == TRACK], plan=[ap.knots.position], joint_names=panda.JOINT_NAMES)
     objects = []
-    for o in result.task.objects.values():
+    for o in plan.task.objects.values():
         shape = o.shape or {}
         kind = shape.get("type", "sphere")
         if kind == "box":
@@ -65,7 +69,7 @@ def data_from_result(result) -> LogData:
         objects.append({"name": o.name, "kind": kind, "position": o.position, "orientation": o.orientation,
                         "size": size})
     events = [{"t_s": e.t, "level": "error" if e.kind in ("stop", "collision") else "info", "kind": e.kind,
-               "message": e.message, "step": None} for e in result.record.events]
+               "message": e.message, "step": None} for e in record.events]
     return LogData("", 0, arms, {}, None, objects, events, False)
 
 

@@ -1,4 +1,4 @@
-"""The run loop's :class:`~fondue_cli.run.record.Sink`, writing the MCAP log as the run goes.
+"""The run's :class:`~fondue_cli.logs.record.Sink`, writing the MCAP log as the run goes.
 
 The loop calls ``write(record, start, stop)`` every :attr:`McapSink.every` samples (100 =
 0.1 s at 1 kHz), ``event`` per event and ``close`` once; this adapter turns the rows into a
@@ -11,9 +11,11 @@ is the slicing and one queue put per chunk). Phase events become the log's steps
 Wiring in ``fondue run --log run.mcap`` (see the report of issue 5)::
 
     sink = McapSink(log_file, task, info={"backend": "sim"})
-    result = run_task(task, sim, controller, sink=sink, ...)   # run_plan may call sink.begin(plan)
+    result = run_task(task, sim, controller, sink=sink, ...)   # run_task calls sink.begin(plan)
     report = build_report(result, log_file)
     sink.finish(report)                                        # adds the run report, renames
+
+(:func:`fondue_cli.run.session.run_file` does exactly this for `fondue run`.)
 """
 
 from __future__ import annotations
@@ -24,9 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs.record import APPROACH, TRACK
 from fondue_cli.logs.samples import ArmSamples, SampleChunk
-
-APPROACH, TRACK = 0, 2  # fondue_cli.run.record phases (not imported: no cycle with the run side)
 
 
 class McapSink:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fondue_cli.run.record import TRACK
+from fondue_cli.logs.record import TRACK
 
 
 def plot_recipe(result, report: dict, path: str) -> None:

@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 
+from fondue_cli.logs.record import TRACK
 from fondue_cli.recipe.runner import RecipeResult
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.robot import panda
-from fondue_cli.run.record import TRACK
-from fondue_cli.run.report import _stats
+from fondue_cli.run.report import stats
 
 
 def _arm_figures(result: RecipeResult) -> dict[str, dict[str, Any]]:
@@ -37,8 +37,8 @@ def _arm_figures(result: RecipeResult) -> dict[str, dict[str, Any]]:
         pe = np.concatenate(d["pe"]) if d["pe"] else np.zeros(0)
         oe = np.concatenate(d["oe"]) if d["oe"] else np.zeros(0)
         out[name] = {
-            "position_error_m": _stats(pe, ("median", "p95", "max", "final")),
-            "orientation_error_rad": _stats(oe, ("median", "max", "final")),
+            "position_error_m": stats(pe, ("median", "p95", "max", "final")),
+            "orientation_error_rad": stats(oe, ("median", "max", "final")),
             "peak_torque_fraction": d["tau"],
             "peak_joint_velocity_fraction": d["dq"],
         }
@@ -72,7 +72,7 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "duration_s": float(result.sim_s),
         "wall_s": float(result.wall_s),
         "real_time_factor": float(result.sim_s / result.wall_s) if result.wall_s > 0 else None,
-        "control_step_us": _stats(st, ("median", "p99", "max")),
+        "control_step_us": stats(st, ("median", "p99", "max")),
         "arms": _arm_figures(result),
         "log": log,
         "steps": [{"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,

@@ -17,15 +17,16 @@ from typing import Callable
 
 import numpy as np
 
+from fondue_cli.backends.base import RobotState, Stop
 from fondue_cli.errors import Diagnostics, FondueError
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.recipe.world import RecipeWorld
-from fondue_cli.run.loop import RunResult, arm_models, run_plan
-from fondue_cli.run.record import Event
+from fondue_cli.run.loop import arm_models, run_plan
+from fondue_cli.run.outcome import RunResult
 from fondue_cli.task import model as m
 from fondue_cli.task import recipe as rc
-from fondue_cli.tracking.state import RobotState
 
 WAIT_STEP_S = 1.0  # fast-forward resolution of a wait with nothing pouring
 POUR_STEP_S = 0.05  # while something pours
@@ -136,7 +137,7 @@ class RecipeRunner:
                 self.progress("done", f"{step.path} {step.name} ({res.duration_s:.1f} s)", None)
                 return True
             self.progress("fail", f"{step.path} {step.name}: {reason}", None)
-            if attempt > step.retries or (run is not None and run.stop_kind == "collision"):
+            if attempt > step.retries or (run is not None and run.outcome.stop is Stop.COLLISION):
                 self.result.ok = False
                 self.result.stopped = True
                 self.result.reason = f"step {step.path} '{step.name}' failed: {reason}"

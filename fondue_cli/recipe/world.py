@@ -391,7 +391,7 @@ class RecipeWorld(SimBackend):
 def snapshot(world: RecipeWorld) -> dict:
     """Everything needed to resume a recipe in a fresh world (JSON-able)."""
     arms = {}
-    from fondue_cli.tracking.state import RobotState
+    from fondue_cli.backends.base import RobotState
 
     st = RobotState()
     for i, name in enumerate(world.arm_names):

@@ -4,7 +4,9 @@
   joint names, Franka's published limits, the tool frame, a PyBullet-loadable URDF copy;
 * :mod:`.model`: :class:`PandaModel`, Pinocchio kinematics and dynamics of the 7-DoF arm
   with locked fingers (thesis 2.1.2–2.1.3): FK, J, J̇q̇, M, h, g, Λ, μ, p, weighted J⁺, N;
-* :mod:`.reach`: :func:`check_pose`, is a tool pose within the arm's reach.
+* :mod:`.reach`: :func:`check_pose`, is a tool pose within the arm's reach;
+* :mod:`.model_error`: ``--model-error``, the controller's inertias perturbed and the
+  simulated joints' friction and torque noise.
 """
 
 from .model import (

@@ -1,5 +1,5 @@
 """The run's figures: the JSON report of ``../shared/spec/run-report.md`` and the terminal
-summary, both from the :class:`~.record.RunRecord` (one computation, two renderings).
+summary, both from the :class:`~fondue_cli.logs.record.RunRecord` (one computation, two renderings).
 
 Errors are over the tracked motion only (phase "track"), from the joint state by forward
 kinematics of the robot model, against the plan at the same sample: ‖p_plan − p‖ and the
@@ -13,17 +13,33 @@ over the tracked motion.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from fondue_cli.logs.record import TRACK
 from fondue_cli.robot import panda
 
-from .loop import RunResult
-from .record import TRACK
+from .outcome import RunResult
 
 
-def _stats(x: np.ndarray, keys: tuple[str, ...]) -> dict[str, float | None]:
+@dataclass
+class FinishedRun:
+    """A run and its report (:func:`build_report`, plus a backend's own figures)."""
+
+    result: RunResult
+    report: dict[str, Any]
+
+    @property
+    def fault(self):
+        """The backend's fault that ended the run, if one did (a
+        :class:`~fondue_cli.backends.base.BackendFault`)."""
+        return self.result.outcome.fault
+
+
+def stats(x: np.ndarray, keys: tuple[str, ...]) -> dict[str, float | None]:
+    """The statistics ``keys`` (median, p95, p99, max, final) of ``x``; None each when empty."""
     if x.size == 0:
         return {k: None for k in keys}
     out: dict[str, float | None] = {}
@@ -52,8 +68,8 @@ def arm_figures(result: RunResult) -> dict[str, dict[str, Any]]:
         tau = a["command"] if torque_mode else a["tau"]
         vel = a["dq"] if torque_mode else a["command"]
         out[name] = {
-            "position_error_m": _stats(a["position_error"][track], ("median", "p95", "max", "final")),
-            "orientation_error_rad": _stats(a["orientation_error"][track], ("median", "max", "final")),
+            "position_error_m": stats(a["position_error"][track], ("median", "p95", "max", "final")),
+            "orientation_error_rad": stats(a["orientation_error"][track], ("median", "max", "final")),
             "peak_torque_fraction": float(np.max(np.abs(tau) / tau_max)) if len(tau) else 0.0,
             "peak_joint_velocity_fraction": float(np.max(np.abs(vel) / dq_max)) if len(vel) else 0.0,
         }
@@ -83,7 +99,7 @@ def build_report(result: RunResult, log: str | None = None) -> dict[str, Any]:
         "duration_s": float(result.duration_s),
         "wall_s": float(result.wall_s),
         "real_time_factor": None if rtf is None else float(rtf),
-        "control_step_us": _stats(st, ("median", "p99", "max")),
+        "control_step_us": stats(st, ("median", "p99", "max")),
         "arms": arm_figures(result),
         "log": log,
         "stop_kind": result.stop_kind,
@@ -116,6 +132,27 @@ def format_summary(report: dict[str, Any]) -> str:
                      f"real-time factor {rtf:.1f}" if rtf else "")
     if report["log"]:
         lines.append(f"  log: {report['log']}")
+    lines += _realtime_lines(report.get("realtime") or {})
     if not report["ok"]:
         lines.append(f"stopped: {report['reason']}")
     return "\n".join(lines)
+
+
+def _realtime_lines(rt: dict[str, Any]) -> list[str]:
+    """The 1 kHz loop's figures of a run on the robots (the report's ``realtime``), if any."""
+    lines = []
+    c, w = rt.get("cycle_us") or {}, rt.get("compute_us") or {}
+    if c.get("median") is not None and w.get("median") is not None:
+        lines.append(f"  1 kHz loop (tracked motion): cycle median {c['median']:.0f} µs / p99 "
+                     f"{c['p99']:.0f} / max {c['max']:.0f} µs; work per cycle median {w['median']:.0f} / "
+                     f"p99 {w['p99']:.0f} / max {w['max']:.0f} µs (budget {rt['budget_us']:.0f} µs, "
+                     f"{rt['over_budget_cycles']} over)")
+    for name, missed in (rt.get("missed_cycles") or {}).items():
+        rate = (rt.get("command_success_rate") or {}).get(name) or {}
+        lo = rate.get("min")
+        lines.append(f"  {name}: {missed} missed cycle{'s' if missed != 1 else ''}, command success "
+                     f"rate min {lo * 100:.0f} %" if lo is not None else
+                     f"  {name}: {missed} missed cycles")
+    if rt.get("scheduling"):
+        lines.append(f"  real-time scheduling: {rt['scheduling']} ({rt.get('scheduling_why')})")
+    return lines

@@ -4,7 +4,7 @@
 - :mod:`~fondue_cli.sensors.probe`: the serial driver (:class:`Probe`, :class:`Reading`)
 - :mod:`~fondue_cli.sensors.simprobe`: the real firmware on a simulated Nano, for trying
   the chain without hardware and for the tests
-- :mod:`~fondue_cli.sensors.cli`: `fondue sensor read|sim`
+- `fondue sensor read|sim` is :mod:`fondue_cli.commands.sensor`
 """
 
 from fondue_cli.sensors.probe import (

@@ -1,18 +1,18 @@
 """What every task-space tracker shares: the reference, the model update, the errors.
 
 A tracker follows one arm's :class:`~.reference.Reference` from the time given to
-:meth:`TaskTracker.start`; :meth:`TaskTracker.step` reads a :class:`~.state.RobotState`
-and returns the tracker's own preallocated :class:`~.state.Command`. ``step`` does no I/O,
-formats nothing and allocates (almost) nothing: the same object runs on the simulator and
-on the real robot. After each step, ``k`` (sample of the reference), ``position_error`` (m)
+:meth:`TaskTracker.start`; :meth:`TaskTracker.step` reads a
+:class:`~fondue_cli.backends.base.RobotState` and returns the tracker's own preallocated
+:class:`~fondue_cli.backends.base.Command`. ``step`` does no I/O, formats nothing and
+allocates (almost) nothing: the same object runs on the simulator and on the real robot. After each step, ``k`` (sample of the reference), ``position_error`` (m)
 and ``orientation_error`` (rad, the angle of R_plan Rᵀ) describe the cycle, and
 ``model.pose()`` is the tool pose used.
 
 Per cycle, with ``e = [p_plan − p; φ]``, ``φ = log(R_plan Rᵀ)`` (world axes: the rotation
 vector of ε_plan ⊗ ε*, i.e. the orientation error in the chart of the current orientation,
 see :mod:`.orientation`) and the measured task velocity ``ν = J q̇ − lag J̇ q̇``
-(:class:`~.reference.Discretization`), a subclass turns (e, ν) into the task command
-``self.task`` and the joint command.
+(:class:`~fondue_cli.backends.base.Discretization`), a subclass turns (e, ν) into the task
+command ``self.task`` and the joint command.
 
 Integral action (``integral`` = ω_I > 0, :mod:`.lqr`): the LQT's augmented state ``s``
 (6, [position; orientation], world axes) is the leaky integral of e, updated after the
@@ -33,6 +33,7 @@ from scipy.linalg.blas import daxpy as _axpy
 from scipy.linalg.blas import dgemv as _gemv
 from scipy.linalg.blas import dscal as _scal
 
+from fondue_cli.backends.base import Command, RobotState
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.panda import READY_Q
 
@@ -40,7 +41,6 @@ from .orientation import OrientationPreview
 from .posture import Posture
 from .priority import Resolver
 from .reference import Reference
-from .state import Command, RobotState
 
 _log3 = pin.log3
 

@@ -31,10 +31,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from fondue_cli.backends.base import VELOCITY, RobotState
+
 from .base import TaskTracker
 from .lqr import axis_system, stationary_gain
 from .orientation import OrientationPreview
-from .state import VELOCITY, RobotState
 
 
 class IKTracker(TaskTracker):

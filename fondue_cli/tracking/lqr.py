@@ -78,7 +78,7 @@ def axis_system(order: int, dt: float, bandwidth: float, semi_implicit: bool = F
     Double integrator, exact zero-order hold: ``A = [[1, dt], [0, 1]]``, ``B = [dt²/2, dt]``
     (thesis 2.2.5). ``semi_implicit``: ``B = [dt², dt]``, the step of a simulator that
     integrates ``v⁺ = v + a dt, p⁺ = p + v⁺ dt`` (PyBullet), with the velocity state the
-    mean velocity over the previous step (see :class:`~.reference.Discretization`).
+    mean velocity over the previous step (see :class:`~fondue_cli.backends.base.Discretization`).
     Single integrator: ``A = 1``, ``B = dt``. ``integral`` = ω_I > 0 appends the leaky
     integral state of the module docstring (weight ω_I², leak ``leak_time``).
     """

@@ -5,8 +5,8 @@ policy with the plan's own control as feedforward is::
 
     ẍ* = ūₖ + k_p (pₖ − p) + k_v (wₖ − ν_T) + k_i s_T
 
-(ū, w, ν per :class:`~.reference.Discretization`; s the integral state of :mod:`.base`,
-absent when ``integral`` = 0). Orientation: the LQT/MPC on S³ of :mod:`.orientation`,
+(ū, w, ν per :class:`~fondue_cli.backends.base.Discretization`; s the integral state of
+:mod:`.base`, absent when ``integral`` = 0). Orientation: the LQT/MPC on S³ of :mod:`.orientation`,
 ``ẇ* = ũₖ + k_p φ + k_v (w̃ₖ − ν_R) + k_i s_R + f_k``, φ = log(R_plan Rᵀ), with
 the reference's angular velocity and acceleration transported to the current orientation
 and f_k the horizon's defect term. The torque is ``τ = Jᵀ(Λ [ẍ*; ẇ*] + μ + p) + Nᵀ(M q̈₀ + h)``
@@ -26,10 +26,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.blas import dgemv as _gemv
 
+from fondue_cli.backends.base import TORQUE, RobotState
+
 from .base import TaskTracker
 from .lqr import axis_system, stationary_gain
 from .orientation import OrientationPreview
-from .state import TORQUE, RobotState
 
 
 class OSCTracker(TaskTracker):

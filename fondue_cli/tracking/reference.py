@@ -5,9 +5,10 @@ exact: its dt samples satisfy the integrator dynamics, see
 :mod:`fondue_cli.planning.samples`), padded past its end with the final pose held still,
 and converted to what the per-axis LQT of each tracker compares with the measured state.
 
-Discretization (:class:`Discretization`). A real arm integrates continuously: the measured
-velocity is the instantaneous one and a task acceleration ``a`` held over a step moves the
-tool by ``v dt + a dt²/2`` (the plan's zero-order hold). PyBullet integrates with
+Discretization (:class:`~fondue_cli.backends.base.Discretization`, the backend's). A real
+arm integrates continuously: the measured velocity is the instantaneous one and a task
+acceleration ``a`` held over a step moves the tool by ``v dt + a dt²/2`` (the plan's
+zero-order hold). PyBullet integrates with
 semi-implicit Euler, ``v⁺ = v + a dt, q⁺ = q + v⁺ dt``: its joint velocity is the mean
 velocity over the last step and the step moves by ``v dt + a dt²``. Tracking the exact plan
 on such a simulator to well below a micrometre needs the same convention on both sides:
@@ -22,28 +23,10 @@ with ``lag = dt/2``; ``lag = 0`` (exact) uses vₖ, aₖ and ``B = [dt²/2, dt]`
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from fondue_cli.backends.base import Discretization
 from fondue_cli.geometry import quaternion as quat
-
-
-@dataclass(frozen=True)
-class Discretization:
-    """How the backend's measured velocity relates to the motion (see the module docstring).
-
-    semi_implicit: True for PyBullet (velocity = mean over the last step), False for a
-    continuous robot. dt: the control period (s).
-    """
-
-    dt: float
-    semi_implicit: bool = False
-
-    @property
-    def lag(self) -> float:
-        """Age of the measured velocity (s): dt/2 for semi-implicit Euler, else 0."""
-        return 0.5 * self.dt if self.semi_implicit else 0.0
 
 
 class Reference:

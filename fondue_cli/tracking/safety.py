@@ -12,11 +12,14 @@ why):
   ``saturation_time`` without a break, stop;
 * tracking error beyond the task's ``max_position_error`` / ``max_orientation_error``: stop.
 
-The loop never formats a string: :meth:`Guard.check` returns a code and keeps the numbers;
-:meth:`Guard.reason` writes the sentence once the run has stopped. After a stop,
-:class:`Hold` brings the arm to rest and holds it: a damped spring around the configuration
-where it was stopped, with gravity compensation (torque control), or a joint velocity ramp
-down to zero within the acceleration limits (velocity control).
+The loop never formats a string: :meth:`Guard.check` returns a
+:class:`~fondue_cli.backends.base.Stop` (:data:`OK`, or what it found) and keeps the numbers;
+:meth:`Guard.reason` writes the sentence once the run has stopped. A stop the run finds
+itself (the joint error of the approach) is noted with :meth:`Guard.note`, so that
+:meth:`Guard.reason` describes it too. After a stop, :class:`Hold` brings the arm to rest
+and holds it: a damped spring around the configuration where it was stopped, with gravity
+compensation (torque control), or a joint velocity ramp down to zero within the
+acceleration limits (velocity control).
 """
 
 from __future__ import annotations
@@ -24,29 +27,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from scipy.linalg.blas import ddot as _dot
 from scipy.linalg.blas import idamax as _idamax
 
+from fondue_cli.backends.base import TORQUE, VELOCITY, Command, RobotState, Stop
 from fondue_cli.robot.model import JointLimits, PandaModel
 
-from .state import TORQUE, VELOCITY, Command, RobotState
-
-OK = 0
-NAN = 1
-POSITION_LIMIT = 2
-VELOCITY_LIMIT = 3
-SATURATION = 4
-POSITION_ERROR = 5
-ORIENTATION_ERROR = 6
-COLLISION = 7
-JOINT_ERROR = 8
-
-KINDS = {
-    OK: "ok", NAN: "nan", POSITION_LIMIT: "joint_position_limit", VELOCITY_LIMIT: "joint_velocity_limit",
-    SATURATION: "saturation", POSITION_ERROR: "position_error", ORIENTATION_ERROR: "orientation_error",
-    COLLISION: "collision", JOINT_ERROR: "joint_error",
-}
+#: The stops a :class:`Guard` finds (members of :class:`~fondue_cli.backends.base.Stop`).
+OK = Stop.OK
+NAN = Stop.NAN
+POSITION_LIMIT = Stop.POSITION_LIMIT
+VELOCITY_LIMIT = Stop.VELOCITY_LIMIT
+SATURATION = Stop.SATURATION
+POSITION_ERROR = Stop.POSITION_ERROR
+ORIENTATION_ERROR = Stop.ORIENTATION_ERROR
 
 
 class Guard:
@@ -54,7 +48,7 @@ class Guard:
 
     Args:
         limits: the Panda's joint limits.
-        mode: :data:`~.state.TORQUE` or :data:`~.state.VELOCITY`.
+        mode: :data:`~fondue_cli.backends.base.TORQUE` or :data:`~fondue_cli.backends.base.VELOCITY`.
         dt: control period (s).
         max_position_error, max_orientation_error: the task's bounds (m, rad); None = no check.
         saturation_time: how long (s) a limit may be needed beyond without a break.
@@ -77,7 +71,7 @@ class Guard:
         self.saturation_cycles = max(1, int(round(saturation_time / dt)))
         self.saturated_for = 0
         self.saturated_cycles_total = 0
-        self.code = OK
+        self.found: Stop = OK  # the last stop noted, with joint, value and bound
         self.joint = -1
         self.value = 0.0
         self.bound = 0.0
@@ -96,8 +90,8 @@ class Guard:
         self._oe_max = math.inf if max_orientation_error is None else float(max_orientation_error)
 
     def check(self, state: RobotState, command: Command, position_error: float = 0.0,
-              orientation_error: float = 0.0) -> int:
-        """Check the cycle, saturate ``command`` in place; returns :data:`OK` or a stop code.
+              orientation_error: float = 0.0) -> Stop:
+        """Check the cycle, saturate ``command`` in place; returns :data:`OK` or the stop found.
 
         In order: NaN anywhere, a position limit, the measured velocity limit, the tracking
         error bounds, then the command's limit (saturation). The limit tests are one scaled
@@ -119,21 +113,21 @@ class Guard:
         return OK
 
     def _finding(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray, position_error: float,
-                 orientation_error: float, u_max: float) -> int:
+                 orientation_error: float, u_max: float) -> Stop:
         """The slow path of :meth:`check`: which finding, and the saturation."""
         if not (math.isfinite(float(q.sum() + dq.sum())) and math.isfinite(float(u.sum()))
                 and math.isfinite(position_error) and math.isfinite(orientation_error)):
-            return self._stop(NAN, -1, math.nan, 0.0)
+            return self.note(NAN, -1, math.nan, 0.0)
         if (q < self.q_lo).any() or (q > self.q_hi).any():
             j = int(np.argmax(np.maximum(self.q_lo - q, q - self.q_hi)))
-            return self._stop(POSITION_LIMIT, j, float(q[j]), float(self.q_lo[j] if q[j] < self.q_lo[j] else self.q_hi[j]))
+            return self.note(POSITION_LIMIT, j, float(q[j]), float(self.q_lo[j] if q[j] < self.q_lo[j] else self.q_hi[j]))
         if (np.abs(dq) > self.dq_stop).any():
             j = int(np.argmax(np.abs(dq) / self.dq_max))
-            return self._stop(VELOCITY_LIMIT, j, float(dq[j]), float(self.dq_max[j]))
+            return self.note(VELOCITY_LIMIT, j, float(dq[j]), float(self.dq_max[j]))
         if position_error > self._pe_max:
-            return self._stop(POSITION_ERROR, -1, position_error, self.max_position_error)
+            return self.note(POSITION_ERROR, -1, position_error, self._pe_max)
         if orientation_error > self._oe_max:
-            return self._stop(ORIENTATION_ERROR, -1, orientation_error, self.max_orientation_error)
+            return self.note(ORIENTATION_ERROR, -1, orientation_error, self._oe_max)
         if u_max <= 1.0:
             self.saturated_for = 0
             return OK
@@ -145,40 +139,43 @@ class Guard:
             j = int(np.argmax(np.abs(u) / self.cmd_max))
             value = float(u[j])
             u[:] = self._clipped
-            return self._stop(SATURATION, j, value, float(self.cmd_max[j]))
+            return self.note(SATURATION, j, value, float(self.cmd_max[j]))
         u[:] = self._clipped
         return OK
 
-    def _stop(self, code: int, joint: int, value: float, bound: float) -> int:
-        self.code, self.joint, self.value, self.bound = code, joint, value, bound
-        return code
+    def note(self, stop: Stop, joint: int = -1, value: float = 0.0, bound: float = 0.0) -> Stop:
+        """Keep a stop and its numbers (``joint`` index or -1, the ``value`` that went beyond
+        ``bound``) for :meth:`reason`; returns ``stop``. :meth:`check` notes its own; the run
+        notes those it finds itself (the approach's joint error)."""
+        self.found, self.joint, self.value, self.bound = stop, joint, value, bound
+        return stop
 
     def reason(self, arm: str, t: float) -> str:
         """The stop as a sentence a user can act on (call after a stop, not in the loop)."""
         j = f"joint {self.joint + 1}" if self.joint >= 0 else ""
-        c = self.code
-        if c == NAN:
+        c = self.found
+        if c is NAN:
             return f"arm '{arm}': the state or the command became NaN at t = {t:.3f} s"
-        if c == POSITION_LIMIT:
+        if c is POSITION_LIMIT:
             return (f"arm '{arm}': {j} reached its position limit ({self.value:.3f} rad, limit "
                     f"{self.bound:.3f} rad) at t = {t:.3f} s; move the goal or the constraints away "
                     "from the edge of the workspace, or set a tracking.posture farther from the limit")
-        if c == VELOCITY_LIMIT:
+        if c is VELOCITY_LIMIT:
             return (f"arm '{arm}': {j} moved at {self.value:.2f} rad/s, beyond its limit "
                     f"{self.bound:.2f} rad/s, at t = {t:.3f} s; make the task longer (duration)")
-        if c == SATURATION:
+        if c is SATURATION:
             what = "torque" if self.mode == TORQUE else "velocity"
             unit = "N m" if self.mode == TORQUE else "rad/s"
             return (f"arm '{arm}': {j} needed a {what} of {self.value:.2f} {unit} beyond its limit "
                     f"{self.bound:.2f} {unit} for {self.saturation_cycles} cycles at t = {t:.3f} s; "
                     "make the task slower (a longer duration) or the motion smaller")
-        if c == POSITION_ERROR:
+        if c is POSITION_ERROR:
             return (f"arm '{arm}': tracking error {self.value * 1000:.2f} mm exceeded "
                     f"tracking.max_position_error = {self.bound * 1000:.2f} mm at t = {t:.3f} s")
-        if c == ORIENTATION_ERROR:
+        if c is ORIENTATION_ERROR:
             return (f"arm '{arm}': orientation error {self.value:.4f} rad exceeded "
                     f"tracking.max_orientation_error = {self.bound:.4f} rad at t = {t:.3f} s")
-        return f"arm '{arm}': stopped ({KINDS.get(c, c)}) at t = {t:.3f} s"
+        return f"arm '{arm}': stopped ({c.value}) at t = {t:.3f} s"
 
 
 class Hold:

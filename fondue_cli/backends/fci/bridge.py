@@ -45,11 +45,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from fondue_cli.backends.base import TORQUE, VELOCITY, Command, RobotState
 from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import build_arm_model
-from fondue_cli.tracking.state import TORQUE, VELOCITY, Command, RobotState
 
 from . import protocol as P
 from .robot_model import end_effector_load, flange_to_tool

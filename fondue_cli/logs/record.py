@@ -1,7 +1,8 @@
 """RunRecord: everything a run measured, sample by sample, in preallocated arrays.
 
-The run loop writes one row per control cycle and arm (no allocation, no string); the
-record is what the report is computed from and what the MCAP writer consumes. A writer
+The run (:class:`fondue_cli.run.loop.Run`) writes one row per control cycle and arm (no
+allocation, no string); the record is what the report is computed from and what the MCAP
+writer consumes: data the log holds, so it lives here, below the run that fills it. A writer
 that streams while the run goes on implements :class:`Sink`: the loop calls
 ``write(record, start, stop)`` with the rows [start, stop) at most every ``every`` samples
 (and once at the end), ``event`` for each :class:`Event` and ``close`` once. A failing run

@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from fondue_cli.backends.base import TORQUE, Command, RobotState
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.reach import solve_ik
-from fondue_cli.tracking.state import TORQUE, Command, RobotState
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

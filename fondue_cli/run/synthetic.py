@@ -40,9 +40,9 @@ class SyntheticRun:
 
 def synthetic_run(plan) -> SyntheticRun:
     """Track ``plan`` kinematically (see the module docstring); a few tenths of a second per arm."""
-    from fondue_cli.backends.joint_path import start_configuration
     from fondue_cli.robot import panda
     from fondue_cli.robot.model import PandaModel
+    from fondue_cli.tracking.joint_path import start_configuration
 
     arms = {}
     t = None
@@ -82,7 +82,7 @@ def synthetic_run(plan) -> SyntheticRun:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m fondue_cli.logs.synthetic LOG``: log the run of two-arms-meet again and again.
+    """``python -m fondue_cli.run.synthetic LOG``: log the run of two-arms-meet again and again.
 
     For the crash tests and the benchmark: ``--pace F`` feeds samples at F times real time
     (0 = as fast as possible), ``--repeat N`` runs the plan N times back to back,
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
 
-    ap = argparse.ArgumentParser(prog="python -m fondue_cli.logs.synthetic")
+    ap = argparse.ArgumentParser(prog="python -m fondue_cli.run.synthetic")
     ap.add_argument("log")
     ap.add_argument("--task", default=str(Path(__file__).resolve().parents[2] / "tasks" / "two-arms-meet.yaml"))
     ap.add_argument("--pace", type=float, default=0.0)
