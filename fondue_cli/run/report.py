@@ -1,5 +1,6 @@
 """The run's figures: the JSON report of ``../shared/spec/run-report.md`` and the terminal
-summary, both from the :class:`~fondue_cli.logs.record.RunRecord` (one computation, two renderings).
+summary, both from the :class:`~fondue_cli.logs.record.RunRecord` (one computation, two
+renderings); a run on the robots adds the 1 kHz loop's figures (``realtime``) to both.
 
 Errors are over the tracked motion only (phase "track"), from the joint state by forward
 kinematics of the robot model, against the plan at the same sample: ‖p_plan − p‖ and the
@@ -18,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from fondue_cli.backends.base import BackendFault
 from fondue_cli.logs.record import TRACK
 from fondue_cli.robot import panda
 
@@ -32,9 +34,8 @@ class FinishedRun:
     report: dict[str, Any]
 
     @property
-    def fault(self):
-        """The backend's fault that ended the run, if one did (a
-        :class:`~fondue_cli.backends.base.BackendFault`)."""
+    def fault(self) -> BackendFault | None:
+        """The backend's fault that ended the run, if one did."""
         return self.result.outcome.fault
 
 
