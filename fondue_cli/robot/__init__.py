@@ -10,6 +10,8 @@
   objects, a table and held objects, per configuration (coal) and over a trajectory
   (:meth:`CollisionModel.sweep`), with :mod:`.distance` (closed-form kernels),
   :mod:`.batch_kinematics` and :mod:`.self_collision` (which self pairs are checked).
+* :mod:`.model_error`: ``--model-error``, the controller's inertias perturbed and the
+  simulated joints' friction and torque noise.
 """
 
 from .model import (
