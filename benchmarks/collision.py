@@ -25,22 +25,19 @@ Target (issue 12): the check of a 5 s two-arm plan at every 1 ms sample < 0.3 s.
 
 from __future__ import annotations
 
-import os
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import math  # noqa: E402
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import fondue_cli  # noqa: E402,F401  (first: its one BLAS thread before numpy loads)
 
 import coal  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from fondue_cli.geometry import quaternion as quat  # noqa: E402
 from fondue_cli.planning.plan import plan_task  # noqa: E402

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.errors import FondueError
 from fondue_cli.logs.record import HOLD, TRACK
 from fondue_cli.run.loop import run_task
 from fondue_cli.run.report import build_report
@@ -184,7 +185,11 @@ def test_collision_stop_triggers_and_holds_the_arm():
     text = SHORT.format(duration=1.5, goal="[0.45, 0.15, 0.35]", extra="").replace(
         "planner:", extra + "planner:")
     task = load_task_text(text, "blocked.yaml")
-    result, report = run(task, "osc")
+    # the whole-arm plan refuses this task, naming the block (its goal is beside it) ...
+    with pytest.raises(FondueError, match="object 'block'"):
+        run(task, "osc")
+    # ... the simulator's collision stop is the safety net for what a plan cannot foresee
+    result, report = run(task, "osc", whole_arm=False)
     assert result.stop_kind == "collision", report["reason"]
     assert "block" in report["reason"]
     assert held_still(result)
