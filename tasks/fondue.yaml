@@ -28,8 +28,6 @@ steps:
         - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}   # from the side
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.03}           # above the table
         - {type: orientation_via, arm: right, at: 0.7, orientation: {rpy_deg: [0, 90, -40]}}  # turned before
-        - {type: keep_out, arm: right, around: caquelon, clearance: 0.08, point: wrist}   # the wrist passes
-        - {type: keep_out, arm: right, around: caquelon, clearance: 0.06, point: flange}  # the pot wide
     on_failure: {retry: 1}
   - name: grasp the bottle
     gripper: {arm: right, grasp: wine_bottle.grasp}
@@ -128,6 +126,7 @@ steps:
   - name: left to the handle, right to the spatula
     move:
       duration: 3.0
+      planner: {clearance: 0.008}   # the spatula stands beside the bottle: 8 mm for this reach
       arms:
         left:
           goal: {relative_to: caquelon.handle, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}
@@ -137,15 +136,13 @@ steps:
         - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.08}
         - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}
         - {type: separation, arms: [left, right], distance: 0.25}   # the hands never close
-        - {type: keep_out, arm: right, around: wine_bottle, clearance: 0.04, during: [0, 0.6]}   # the fingers
-        - {type: keep_out, arm: right, around: wine_bottle, clearance: 0.04, during: [0, 0.6], point: flange}  # and hand pass the bottle
   - name: hold the pot
     gripper: {arm: left, grasp: caquelon.handle}
   - name: take the spatula
     gripper: {arm: right, grasp: spatula.grasp}
   - name: spatula into the pot
     move:
-      duration: 3.0
+      duration: 4.0
       arms:
         left: {goal: here}                    # holds the pot
         right: {goal: {relative_to: caquelon.opening, position: [0.0, -0.02, 0.10], orientation: {rpy_deg: [0, 90, 0]}}}

@@ -39,6 +39,17 @@ from fondue_cli.planning.constraints import HandRow, Item
 from fondue_cli.robot.batch import BatchKinematics
 from fondue_cli.task import model as m
 
+#: The joints whose bodies the hand carries: joint 7 carries link7, the hand, the fingers and
+#: what they hold rigidly — the elbow cannot change their distances, so they are checked on
+#: the roll-out before the joint SQP. Joint 6's link6 also moves with the hand but for the
+#: last joint's turn, which the self-motion changes: its pairs go to the joint SQP first,
+#: and to the hands' path (``joints=WITH_LINK6``) only when the elbow could not clear them.
+CARRIED = frozenset({7})
+WITH_LINK6 = frozenset({6, 7})
+
+#: A row where the pair is clear already asks for no more than now, less this (m): not
+#: tight against a goal or via that pins the same position.
+SLACK = 1e-5
 #: A row asks for this much more than the clearance (m).
 ROW_MARGIN = 0.003
 #: Every sample of a run (margin under ACTIVE) gets a row, and EXTEND samples on either side.
@@ -61,7 +72,8 @@ def clearance_item(task: m.Task, pair: tuple[str, str]) -> Item:
 
 
 def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray],
-                   positions: dict[str, np.ndarray], rotations: dict[str, np.ndarray]) -> list[HandRow]:
+                   positions: dict[str, np.ndarray], rotations: dict[str, np.ndarray],
+                   joints: frozenset[int] = CARRIED) -> list[HandRow]:
     """Rows for every pair of carried bodies closer than its clearance along the hands' path
     (``q``: joints (N, 7) per arm that put the hands at ``positions`` (N, 3) and ``rotations``
     (N, 3, 3); any such joints give the same distances for those pairs). Pairs between the
@@ -78,7 +90,7 @@ def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray]
     groups: dict[tuple, list[tuple[int, tuple]]] = {}
     for k in np.flatnonzero(margins.min(0) < 0.0):
         pair = model.pairs[k]
-        rigid = _rigid_pair(model, (pair.a, pair.b))
+        rigid = _rigid_pair(model, (pair.a, pair.b), joints)
         if rigid is None:
             continue  # a link the hand does not carry: the elbow's to clear, or refused
         (arm_a, _), (arm_b, body_b) = rigid
@@ -107,7 +119,14 @@ def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray]
             item = clearance_item(task, (model.pairs[k].a, model.pairs[k].b))
             (arm_a, _), (arm_b, _) = rigid
             terms = ((arm_a, u.copy()),) if arm_b is None else ((arm_a, u.copy()), (arm_b, -u))
-            out += _at_knots(item, terms, samples, rhs.max(0), D)
+            top = rhs.max(0)
+            # where the pairs are clear already (around the run, and the fixed start or goal
+            # when the run reaches them): no worse along u than now, rather than the margin
+            now = positions[arm_a][samples] @ u - (positions[arm_b][samples] @ u if arm_b is not None else 0.0)
+            clear = np.min([margins[samples, k] for k, _ in members], axis=0) >= 0.0
+            clear |= samples == 0  # the start is where the arms are: a row there cannot ask more
+            top[clear] = np.minimum(top[clear], now[clear] - SLACK)
+            out += _at_knots(item, terms, samples, top, D)
     return out
 
 
@@ -122,33 +141,30 @@ def _at_knots(item: Item, terms, samples: np.ndarray, rhs: np.ndarray, D: int) -
     out = []
     for s in knots:
         near = np.abs(samples - s) <= D // 2 + 1
+        if s == 0:
+            near = samples == 0  # the start is where the arms are: its own row only
         if near.any():
             out.append(HandRow(item, int(s), terms, float(rhs[near].max())))
     return out
 
 
-#: The joints whose bodies move (almost) with the hand: joint 7 carries link7, the hand,
-#: the fingers and what they hold (rigidly), joint 6 link6 (rigid but for the last joint's
-#: turn, which the check at every sample of the next round sees).
-HAND_JOINTS = {6, 7}
-
-
-def _carrier(model, name: str) -> str | None:
+def _carrier(model, name: str, joints: frozenset[int] = CARRIED) -> str | None:
     """The arm whose last joints carry every shape of the body (None: fixed in the world;
     "": anything else)."""
     pieces = model.pieces(name)
     arms = {p.arm for p in pieces}
     if arms == {None}:
         return None
-    if len(arms) == 1 and {p.joint for p in pieces} <= HAND_JOINTS:
+    if len(arms) == 1 and {p.joint for p in pieces} <= joints:
         return next(iter(arms))
     return ""
 
 
-def _rigid_pair(model, names: tuple[str, str]) -> tuple[tuple[str | None, str], tuple[str | None, str]] | None:
+def _rigid_pair(model, names: tuple[str, str], joints: frozenset[int] = CARRIED
+                ) -> tuple[tuple[str | None, str], tuple[str | None, str]] | None:
     """((carrier, body), (carrier, body)) when each body is carried by a hand or fixed in the
     world (and not both fixed), the first one carried; else None."""
-    carriers = [_carrier(model, n) for n in names]
+    carriers = [_carrier(model, n, joints) for n in names]
     if "" in carriers or carriers == [None, None]:
         return None
     first = 0 if carriers[0] is not None else 1

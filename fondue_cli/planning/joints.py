@@ -327,10 +327,17 @@ def _project_one(arm: _Arm, q: np.ndarray, k: int, push: bool) -> tuple[np.ndarr
 ROLLOUT_STEP = 0.04
 
 
+#: Largest joint change (rad) between two knots the roll-out accepts as one continuous
+#: motion; a larger one is a jump between inverse-kinematics branches, and the interval is
+#: rolled out again knot by knot.
+MAX_KNOT_JUMP = 0.2
+
+
 def _rollout(arm: _Arm, q0: np.ndarray) -> None:
     """arm.q_k from q0 (on the start pose): sequential Newton steps every ROLLOUT_STEP —
     a continuation along the path, which keeps one inverse-kinematics branch — then every
-    knot projected from the linear interpolation of those, all at once."""
+    knot projected from the linear interpolation of those, all at once; wherever two
+    consecutive knots are further apart than MAX_KNOT_JUMP, that stretch again knot by knot."""
     K, h = arm.path.K, arm.path.knot_dt
     stride = max(1, int(round(ROLLOUT_STEP / h)))
     coarse = list(range(0, K, stride))
@@ -339,25 +346,36 @@ def _rollout(arm: _Arm, q0: np.ndarray) -> None:
     qc = np.zeros((len(coarse), 7))
     qc[0] = q = q0
     for i, k in enumerate(coarse[1:], 1):
-        q, err = _project_one(arm, q, k, push=True)
-        if err > 1e-9:
-            t = k * h
-            raise JointPlanError("unreachable", arm.name, t,
-                                 f"arm '{arm.name}': the planned tool pose at t = {t:.3f} s is out of the "
-                                 f"arm's reach along the path (closest {err * 1000:.2f} mm / rad)")
+        q = _step_to(arm, q, k)
         qc[i] = q
     ks = np.arange(K)
     guess = np.stack([np.interp(ks, coarse, qc[:, j]) for j in range(7)], axis=1)
     arm.q_k, err = _newton(arm.kin, guess, arm.p_k, arm.R_k)
     arm.q_k[coarse] = qc
+    jumps = np.abs(np.diff(arm.q_k, axis=0)).max(1) if K > 1 else np.zeros(0)
+    if not err < 1e-9 or np.any(jumps > MAX_KNOT_JUMP):  # knot by knot, from the start
+        q = q0
+        for k in range(1, K):
+            q = _step_to(arm, q, k)
+            arm.q_k[k] = q
+        jumps = np.abs(np.diff(arm.q_k, axis=0)).max(1) if K > 1 else np.zeros(0)
+        if np.any(jumps > MAX_KNOT_JUMP):
+            k = int(np.argmax(jumps)) + 1
+            raise JointPlanError("singular", arm.name, k * h,
+                                 f"arm '{arm.name}': at t = {k * h:.3f} s the planned path asks the joints to "
+                                 f"jump by {jumps[k - 1]:.2f} rad in {h * 1000:.0f} ms (through or near a "
+                                 "singular configuration, or a turn the joints cannot follow)")
+
+
+def _step_to(arm: _Arm, q: np.ndarray, k: int) -> np.ndarray:
+    """Newton from q to knot k's pose; JointPlanError if that pose cannot be reached."""
+    q, err = _project_one(arm, q, k, push=True)
     if err > 1e-9:
-        k = int(np.argmax(np.abs(pose_error(arm.p_k, arm.R_k, *arm.kin.frame_pose(arm.q_k))).max(1)))
-        raise JointPlanError("unreachable", arm.name, k * h,
-                             f"arm '{arm.name}': the planned tool pose at t = {k * h:.3f} s is out of the "
-                             "arm's reach along the path")
-
-
-# ----------------------------------------------------------------------------- the SQP
+        t = k * arm.path.knot_dt
+        raise JointPlanError("unreachable", arm.name, t,
+                             f"arm '{arm.name}': the planned tool pose at t = {t:.3f} s is out of the "
+                             f"arm's reach along the path (closest {err * 1000:.2f} mm / rad)")
+    return q
 
 
 @dataclass
@@ -702,13 +720,20 @@ def _solve(arms: list[_Arm], fixed: set[str], clearance: ClearanceModel | None, 
         step = float(np.abs(alpha).max()) if alpha.size else 0.0
         stats.history.append(step)
         saved = [a.q_k for a in arms]
+        lost = False  # a step so long that Newton lost the poses or the branch: rejected like a bad one
         for i, a in enumerate(arms):
-            a.q_k, _ = _newton(a.kin, a.q_k + a.n_k * alpha[i][:, None], a.p_k, a.R_k)
-            a.null_vectors()
-        new_rows = _rows_at(arms, clearance, d_min, watch)
-        new_merit = _merit(arms, new_rows, d_min, post, posture_weight)
-        gain = merit - predicted
-        ratio = (merit - new_merit) / gain if gain > 0 else (1.0 if new_merit <= merit else -1.0)
+            a.q_k, err = _newton(a.kin, a.q_k + a.n_k * alpha[i][:, None], a.p_k, a.R_k)
+            lost = lost or not err < 1e-9 or (len(a.q_k) > 1 and
+                                              float(np.abs(np.diff(a.q_k, axis=0)).max()) > MAX_KNOT_JUMP)
+        if lost:
+            new_rows, new_merit, ratio, gain = rows, np.inf, -1.0, 0.0
+        else:
+            for a in arms:
+                a.null_vectors()
+            new_rows = _rows_at(arms, clearance, d_min, watch)
+            new_merit = _merit(arms, new_rows, d_min, post, posture_weight)
+            gain = merit - predicted
+            ratio = (merit - new_merit) / gain if gain > 0 else (1.0 if new_merit <= merit else -1.0)
         if ratio < 0.1:  # reject: back to the saved knots, a smaller region
             for a, q in zip(arms, saved):
                 a.q_k = q

@@ -29,7 +29,7 @@ from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.clearance import SceneClearance, between_samples, object_clearances, scene_model, \
     task_clearance
 from fondue_cli.planning.constraints import HandRow
-from fondue_cli.planning.hand_clearance import clearance_rows, hand_rotations
+from fondue_cli.planning.hand_clearance import WITH_LINK6, clearance_rows, hand_rotations
 from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints, \
     roll_out
 from fondue_cli.planning.upsample import knot_velocity, upsample
@@ -187,6 +187,14 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
                                                    clearance=scene, d_min=0.0)
             break
         except JointPlanError as err:
+            if err.kind == "clearance" and err.detail.get("q") and rounds < HAND_ROUNDS:
+                # the elbow could not clear it: what link6 and the hand carry moves with the hands' path
+                new = clearance_rows(task, scene, err.detail["q"], {n: ap.samples.position for n, ap in arms.items()},
+                                     hand_rotations(arms), joints=WITH_LINK6)
+                if new:
+                    hand_rows += new
+                    rounds += 1
+                    continue
             raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
     tl = groups[0].timeline
     items = _reports(task, groups, arms, orientations, rotations)

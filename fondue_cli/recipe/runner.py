@@ -22,6 +22,7 @@ from fondue_cli.errors import Diagnostics, FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import plan_task
+from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import arm_models, run_plan
 from fondue_cli.run.outcome import RunResult
@@ -169,8 +170,10 @@ class RecipeRunner:
         if task is None:
             return False, "; ".join(d.message for d in diags.items[:3]), None
         task = _with_every_arm(task, starts, self.recipe.scene.bases)
+        q_now = arm_joints(self.world)
         try:
-            plan = plan_task(task)
+            scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+            plan = plan_task(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
         except FondueError as err:
             return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None

@@ -385,8 +385,8 @@ class CollisionModel:
         held: :class:`Held` objects in the arms' hands.
         grasps: (arm, object) pairs: the fingers of that arm may touch that object.
         allowed: pairs of names that may touch: an object's name, ``table``, an arm's name
-            (all its links), ``arm:link`` (``left:panda_hand``, ``left:hand``,
-            ``left:fingers``) or a body's full name.
+            (all its links), ``arm:link`` (``left:panda_hand``; ``left:hand`` is the hand
+            and both fingers, ``left:fingers`` the fingers) or a body's full name.
     """
 
     def __init__(
@@ -522,7 +522,8 @@ class CollisionModel:
             found = {i for i, b in enumerate(self._bodies) if b.kind == "link" and b.arm == name}
         elif ":" in name:
             arm, _, link = name.partition(":")
-            links = set(FINGERS) if link == "fingers" else {link, f"panda_{link}"}
+            # ``hand``: the hand and both fingers (what closes on an object); ``fingers``: both
+            links = set(FINGERS) if link == "fingers" else set(HAND) if link == "hand" else {link, f"panda_{link}"}
             found = {i for i, b in enumerate(self._bodies)
                      if b.kind == "link" and b.arm == arm and b.label in links}
         else:
