@@ -45,7 +45,7 @@ steps:
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.2}
   - name: tilt the bottle over the pot
     move:
-      duration: 2.0
+      duration: 2.5
       arms:
         right:
           goal:

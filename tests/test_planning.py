@@ -102,8 +102,8 @@ def test_keep_out_ends_outside_the_sphere(plans):
     free = plan_task(load_task_text((ROOT / "tasks" / "vase.yaml").read_text()
                                     .replace("type: keep_out", "type: halfspace\n    normal: [0, 0, 1]\n    offset: -10\n    #")
                                     .replace("center: [0.0, 0.0, 0.0]", "").replace("radius: 0.15", "")
-                                    .replace("relative_to: vase\n", ""), "free.yaml"))
-    fs = free.arms["right"].samples
+                                    .replace("relative_to: vase\n", ""), "free.yaml"), joints=False)
+    fs = free.arms["right"].samples  # the Cartesian plan (the whole arm's would avoid the vase too)
     assert np.linalg.norm(fs.position[sel] - c.center, axis=1).min() < c.radius - 0.01
 
 
@@ -291,13 +291,13 @@ arms:
 constraints:
   - {type: separation, arms: [a, b], distance: 0.2}
 """
-    plan = plan_task(load_task_text(text, "sep.yaml"))
+    plan = plan_task(load_task_text(text, "sep.yaml"), joints=False)  # the constraint itself
     pa, pb = plan.arms["a"].samples.position, plan.arms["b"].samples.position
     assert np.linalg.norm(pa - pb, axis=1).min() >= 0.2 - 1e-9
     (r,) = plan.constraints
     assert r.type == "separation" and r.satisfied and r.details["min_distance"] >= 0.2 - 1e-9
     free = plan_task(load_task_text(text.replace("type: separation", "type: meet, at: 0.0, offset: [-0.1, 0.2, 0.0]")
-                                    .replace(", distance: 0.2", ""), "free.yaml"))
+                                    .replace(", distance: 0.2", ""), "free.yaml"), joints=False)
     fa, fb = free.arms["a"].samples.position, free.arms["b"].samples.position
     assert np.linalg.norm(fa - fb, axis=1).min() < 0.15  # without it the tools pass within 0.1 m
 
@@ -349,13 +349,13 @@ def test_keep_out_on_the_wrist_around_a_cylinder():
         u = np.clip((w - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
         return np.linalg.norm(w - (a + u[:, None] * (b - a)), axis=1).min() - 0.03
 
-    plan = plan_task(load_task_text(HAND_TASK, "hand.yaml"))
+    plan = plan_task(load_task_text(HAND_TASK, "hand.yaml"), joints=False)  # the constraint itself
     (r,) = plan.constraints
     assert r.satisfied and r.details["steps"] >= 1
     assert wrist_clearance(plan) >= 0.05 - 1e-6
     assert r.details["min_distance"] == pytest.approx(wrist_clearance(plan) + 0.03, abs=1e-9)
     free = plan_task(load_task_text(HAND_TASK.replace("keep_out", "halfspace").replace(
-        "around: vase, clearance: 0.05, point: wrist", "normal: [0, 0, 1], offset: -1"), "free.yaml"))
+        "around: vase, clearance: 0.05, point: wrist", "normal: [0, 0, 1], offset: -1"), "free.yaml"), joints=False)
     assert wrist_clearance(free) < 0.0  # the straight route: through the vase
 
 

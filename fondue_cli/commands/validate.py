@@ -54,7 +54,9 @@ def _recipe(path: str, no_plan: bool) -> str:
     if not no_plan:
         for step_path, task in recipe.previews:
             try:
-                plan_task(task)
+                # the hands' paths: the whole-arm check of a motion needs the kitchen as it is when
+                # the step starts (what the hands hold, where things were put), which the run has
+                plan_task(task, joints=False)
             except FondueError as err:
                 problems.append(Diagnostic(f"step {step_path} ('{task.name}') cannot be planned:",
                                            None, None, path))

@@ -102,6 +102,7 @@ class SceneClearance:
                 c[k] = SELF_CLEARANCE
         self.pair_clearance = c
         self._index = {(p.a, p.b): k for k, p in enumerate(model.pairs)}
+        self._last = None
 
     @property
     def largest(self) -> float:
@@ -109,7 +110,7 @@ class SceneClearance:
 
     def sample_distances(self, q: dict[str, np.ndarray]) -> tuple[np.ndarray, list[tuple[str, str]]]:
         """Per configuration (rows of the (N, 7) arrays) the smallest margin (N,) and its pair."""
-        sw = self.model.sweep(q, threshold=self.largest + self.threshold)
+        sw = self.sweep(q)
         if not len(self.model.pairs):
             n = next(iter(q.values())).shape[0]
             return np.full(n, np.inf), [("", "")] * n
@@ -120,8 +121,14 @@ class SceneClearance:
         return mins, pairs
 
     def sweep(self, q: dict[str, np.ndarray]):
-        """The model's sweep (distances, not margins) at the same threshold."""
-        return self.model.sweep(q, threshold=self.largest + self.threshold)
+        """The model's sweep (distances, not margins) at the same threshold; the last one is
+        kept, so that the checks of one trajectory share it."""
+        key = tuple((name, np.asarray(v).shape, hash(np.ascontiguousarray(v).tobytes())) for name, v in sorted(q.items()))
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        sw = self.model.sweep(q, threshold=self.largest + self.threshold)
+        self._last = (key, sw)
+        return sw
 
     def linearise(self, q: dict[str, np.ndarray], threshold: float):
         """Every pair whose margin is under ``threshold`` at one configuration per arm:

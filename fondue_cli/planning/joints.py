@@ -633,7 +633,7 @@ def _starts(a: _Arm, seed: np.ndarray, fixed: bool):
 
 
 #: Pairs closer than d_min + this get linearised rows (m).
-ACTIVATION = 0.01
+ACTIVATION = 0.005
 
 
 def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str, np.ndarray], *,
@@ -664,8 +664,34 @@ def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str,
     """
     t0 = time.perf_counter()
     stats = JointPlanStats()
-    arms = [_Arm(name, model, path) for name, (model, path) in paths.items()]
     fixed = set(fixed_start)
+    still = {name: np.asarray(starts[name], float) for name, (_, path) in paths.items()
+             if name in fixed and _stationary(path)}
+    if still:  # arms that hold still where they are: not planned, only in the way of the others
+        out_still = {name: _still(paths[name][0], paths[name][1], q) for name, q in still.items()}
+        for name, jt in out_still.items():
+            if jt.pose_error > POSE_TOLERANCE or jt.rotation_error > POSE_TOLERANCE:
+                raise JointPlanError("unreachable", name, 0.0,
+                                     f"arm '{name}': its configuration does not put the tool on its pose")
+        moving = {n: v for n, v in paths.items() if n not in still}
+        if clearance is not None:
+            clearance = _WithStill(clearance, still)
+        if not moving:
+            if clearance is not None:
+                _still_check(clearance, out_still, paths, d_min)
+            stats.seconds = time.perf_counter() - t0
+            return out_still, stats
+        try:
+            out, stats = plan_joints(moving, starts, fixed_start=fixed, clearance=clearance, d_min=d_min,
+                                     posture=posture, posture_weight=posture_weight)
+        except JointPlanError as err:  # what it says of the moving arms, with the still ones in place
+            if "q" in err.detail:
+                n = next(iter(err.detail["q"].values())).shape[0]
+                err.detail["q"] = {**err.detail["q"], **{a: np.repeat(q[None], n, 0) for a, q in still.items()}}
+            raise
+        stats.seconds = time.perf_counter() - t0
+        return {name: (out[name] if name in out else out_still[name]) for name in paths}, stats
+    arms = [_Arm(name, model, path) for name, (model, path) in paths.items()]
     options = {a.name: _starts(a, np.asarray(starts[a.name], float), a.name in fixed) for a in arms}
     for a in arms:
         if next(options[a.name], "none") == "none":
@@ -702,6 +728,60 @@ def roll_out(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str, np
         a.null_vectors()
         out[name] = a.samples()[0]
     return out
+
+
+def _stationary(path: HandPath) -> bool:
+    """Whether the hand path stays at its first pose (within round-off)."""
+    return bool(np.abs(path.position - path.position[0]).max() < 1e-12
+                and np.abs(path.rotation - path.rotation[0]).max() < 1e-12)
+
+
+def _still(model: PandaModel, path: HandPath, q: np.ndarray) -> JointTrajectory:
+    """The joint trajectory of an arm holding still at q."""
+    a = _Arm("still", model, path)
+    a.q_k = np.repeat(q[None], path.K, axis=0)
+    a.null_vectors()
+    return _figures(a, np.repeat(q[None], path.N, axis=0), np.zeros((path.N, 7)))
+
+
+class _WithStill:
+    """A clearance model seen with some arms held still at fixed configurations (they are
+    no variables: their gradients are dropped)."""
+
+    def __init__(self, inner, still: dict[str, np.ndarray]) -> None:
+        self.inner = inner
+        self.still = still
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+    def _full(self, q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        n = next(iter(q.values())).shape[0] if q and next(iter(q.values())).ndim == 2 else None
+        out = dict(q)
+        for name, qs in self.still.items():
+            out[name] = np.broadcast_to(qs, (n, 7)) if n is not None else qs
+        return out
+
+    def sample_distances(self, q):
+        return self.inner.sample_distances(self._full(q))
+
+    def linearise(self, q, threshold):
+        out = []
+        for pair, margin, grads in self.inner.linearise(self._full(q), threshold):
+            grads = {a: g for a, g in grads.items() if a not in self.still}
+            if grads:
+                out.append((pair, margin, grads))
+        return out
+
+
+def _still_check(clearance, out: dict[str, JointTrajectory], paths, d_min: float) -> None:
+    """Arms that all hold still: their pairs at the start (they stay so)."""
+    q = {name: jt.q[:1] for name, jt in out.items()}
+    d, pairs = clearance.sample_distances(q)
+    if d[0] < d_min - 1e-6:
+        a, b = pairs[0]
+        raise JointPlanError("clearance", next(iter(out)), 0.0,
+                             f"{a} and {b} stand {-d[0] * 100:.1f} cm closer than their clearance where they are")
 
 
 def _solve(arms: list[_Arm], fixed: set[str], clearance: ClearanceModel | None, d_min: float,
@@ -817,7 +897,7 @@ def _rows_at(arms: list[_Arm], model: ClearanceModel | None, d_min: float, watch
 #: Within a run of consecutive checked instants with a pair near its clearance, rows are
 #: written at every ROW_STRIDE-th one and at the run's closest (the smoothness carries them
 #: to the others; violations between are found by the final check at every sample).
-ROW_STRIDE = 4
+ROW_STRIDE = 8
 
 
 def _thin(near: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -877,7 +957,34 @@ def _figures(a: _Arm, q: np.ndarray, dq: np.ndarray) -> JointTrajectory:
 
 
 def _check(arms: list[_Arm], out: dict[str, JointTrajectory], samples, clearance, d_min: float) -> None:
-    """Refuse what the SQP could not make right (JointPlanError with the figures)."""
+    """Refuse what the SQP could not make right (JointPlanError with the figures): the
+    poses first, then the clearances (which the hands' path may still fix), then the
+    joints' limits."""
+    for a in arms:
+        jt = out[a.name]
+        if jt.pose_error > POSE_TOLERANCE or jt.rotation_error > POSE_TOLERANCE:
+            raise JointPlanError("unreachable", a.name, 0.0,
+                                 f"arm '{a.name}': the joints miss the planned tool pose by "
+                                 f"{jt.pose_error:.2e} m / {jt.rotation_error:.2e} rad")
+    if clearance is not None:
+        q = {name: s[0] for name, s in samples.items()}
+        d, pairs = clearance.sample_distances(q)
+        bad = np.flatnonzero(d < d_min - 1e-6)
+        if len(bad):
+            runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
+            worst = [int(r[np.argmin(d[r])]) for r in runs]
+            i = min(worst, key=lambda s: d[s])
+            t = i * arms[0].path.dt
+            a_name, b_name = pairs[i]
+            c = clearance.clearance_of(pairs[i]) if hasattr(clearance, "clearance_of") else d_min
+            dist = d[i] + (c if hasattr(clearance, "clearance_of") else 0.0)
+            arm = next((a.name for a in arms if f"'{a.name}'" in a_name or f"'{a.name}'" in b_name), arms[0].name)
+            raise JointPlanError("clearance", arm, t,
+                                 f"{a_name} and {b_name} would come within {dist * 100:.1f} cm at t = {t:.3f} s "
+                                 f"(clearance {c * 100:.1f} cm) whatever the elbow does",
+                                 {"pair": pairs[i], "distance": float(dist), "clearance": float(c),
+                                  "violations": [(s, pairs[s]) for s in worst], "q": q})
+
     for a in arms:
         jt = out[a.name]
         if jt.pose_error > POSE_TOLERANCE or jt.rotation_error > POSE_TOLERANCE:
@@ -906,21 +1013,3 @@ def _check(arms: list[_Arm], out: dict[str, JointTrajectory], samples, clearance
             raise JointPlanError("singular", a.name, t,
                                  f"arm '{a.name}': the path passes through a singular configuration at "
                                  f"t = {t:.3f} s (smallest singular value of J {sv:.1e})")
-    if clearance is not None:
-        q = {name: s[0] for name, s in samples.items()}
-        d, pairs = clearance.sample_distances(q)
-        bad = np.flatnonzero(d < d_min - 1e-6)
-        if len(bad):
-            runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
-            worst = [int(r[np.argmin(d[r])]) for r in runs]
-            i = min(worst, key=lambda s: d[s])
-            t = i * arms[0].path.dt
-            a_name, b_name = pairs[i]
-            c = clearance.clearance_of(pairs[i]) if hasattr(clearance, "clearance_of") else d_min
-            dist = d[i] + (c if hasattr(clearance, "clearance_of") else 0.0)
-            arm = next((a.name for a in arms if f"'{a.name}'" in a_name or f"'{a.name}'" in b_name), arms[0].name)
-            raise JointPlanError("clearance", arm, t,
-                                 f"{a_name} and {b_name} would come within {dist * 100:.1f} cm at t = {t:.3f} s "
-                                 f"(clearance {c * 100:.1f} cm) whatever the elbow does",
-                                 {"pair": pairs[i], "distance": float(dist), "clearance": float(c),
-                                  "violations": [(s, pairs[s]) for s in worst], "q": q})

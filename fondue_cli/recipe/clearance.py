@@ -15,7 +15,7 @@ to that hand, both arms. The pairs that may touch, besides the model's own exclu
   distance it has there minus :data:`SETTLE` instead of the clearance — it may not come
   closer, and everything else keeps the clearance. At the end, only the pairs whose distance
   the goal pose alone fixes (what the hand carries against what stands still) are known
-  before planning; they are measured with the goal's inverse kinematics.
+  before planning; they are measured at the goal's inverse kinematics from where the arm is.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.robot.collision import CollisionModel, Held, Obstacle
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task import model as m
-from fondue_cli.tracking.joint_path import start_configuration
+from fondue_cli.robot.reach import solve_ik
 
 #: How much closer than where it touches a touching pair may come within the step (m).
 SETTLE = 3e-3
@@ -93,8 +93,8 @@ def kitchen_clearance(world: RecipeWorld, models: dict[str, PandaModel], task: m
         R = quat.to_matrix(arm.goal.orientation) if arm.goal.orientation is not None else None
         if R is None:
             _, R = models[name].tool_pose(q_now[name])
-        q, pe, re = start_configuration(models[name], arm.goal.position, R, q_now[name])
-        if pe < 1e-6 and re < 1e-6:
+        q, pe, re, ok = solve_ik(models[name], arm.goal.position, R, seed=q_now[name])
+        if ok:
             q_goal[name] = q
     at_goal = model.distances(q_goal)
     carried = [_fixed_by_poses(model, p.a, p.b) for p in model.pairs]
