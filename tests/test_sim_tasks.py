@@ -72,6 +72,10 @@ def test_every_example_task_runs_with_every_controller(example_runs):
             assert a["peak_torque_fraction"] <= 1.0 and a["peak_joint_velocity_fraction"] < 0.95
         rec = next(iter(result.record.arms.values()))
         assert (rec.arrays()["phase"] == TRACK).sum() == result.plan.arms[arm].samples.t.size
+        # the simulator's closest points (meshes) never below the planned clearance (capsules,
+        # which contain them) minus the stated bound between samples and 1 mm of tracking
+        c = report["clearance"]
+        assert c["simulated_min_m"] >= min(c["planned_min_m"], 0.02) - c["between_samples_m"] - 1e-3, (name, c)
     # vase: joints 1 and 3 line up as joint 2 crosses 0; ik's posture no longer drives them
     # to their velocity limit (it did, with the M-weighted nullspace: 655 µm)
     vase = runs["vase"][1]["arms"]["right"]

@@ -113,6 +113,7 @@ def test_an_object_in_the_straight_path_is_planned_around_and_not_touched():
     result, report = _sim(task)
     assert report["ok"], report["reason"]
     assert not any(e.kind == "collision" for e in result.record.events)
+    _simulator_keeps_the_planned_clearance(report)
 
 
 def test_two_arms_swapping_sides_pass_one_over_the_other_without_contact():
@@ -124,6 +125,14 @@ def test_two_arms_swapping_sides_pass_one_over_the_other_without_contact():
     assert abs(z["left"][mid] - z["right"][mid]) > 0.15  # one over the other where they cross
     result, report = _sim(task)
     assert report["ok"], report["reason"]
+    _simulator_keeps_the_planned_clearance(report)
+
+
+def _simulator_keeps_the_planned_clearance(report) -> None:
+    """PyBullet's closest points (on the meshes, inside the capsules) never below the planned
+    clearance minus the stated bound between samples (and 1 mm of tracking)."""
+    c = report["clearance"]
+    assert c["simulated_min_m"] >= min(c["planned_min_m"], 0.02) - c["between_samples_m"] - 1e-3, c
 
 
 def test_a_wall_too_low_for_the_wrist_is_refused_naming_the_wall_and_the_link():

@@ -43,6 +43,10 @@ ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [10, 11]
 TCP_LINK = 9
 FINGER = panda.FINGER_MAX
+#: The clearance watch (:meth:`SimBackend.watch_clearance`): every 10 steps (10 ms), pairs
+#: within 10 cm.
+WATCH_EVERY = 10
+WATCH_REACH = 0.10
 _rnea = pin.rnea
 
 
@@ -147,6 +151,10 @@ class SimBackend:
             q0 = a.spec.q0 if a.spec.q0 is not None else panda.READY_Q
             self.reset(self.arms.index(a), q0)
         self._pushes: list[_Push] = []
+        self._watch_every = 0
+        self._watch_reach = WATCH_REACH
+        self._seen: tuple[float, str, str, float] | None = None
+        self._arm_bodies = {a.body for a in self.arms}
         self._wall0 = _time.perf_counter()
 
     # ------------------------------------------------------------------ world
@@ -261,6 +269,8 @@ class SimBackend:
         pb.stepSimulation(physicsClientId=cid)
         self._steps += 1
         self._t = self._steps * self.dt
+        if self._watch_every and self._steps % self._watch_every == 0:
+            self._watch()
         if self.gui:
             ahead = self._t - (_time.perf_counter() - self._wall0)
             if ahead > 0.0:
@@ -296,6 +306,47 @@ class SimBackend:
             self.cid = -1
 
     # ------------------------------------------------------------------ extras of the simulator
+
+    def watch_clearance(self, every: int = WATCH_EVERY, reach: float = WATCH_REACH) -> None:
+        """Measure, every ``every`` steps, the smallest distance PyBullet sees (its closest
+        points, on the meshes) between each arm and the other arms, the objects and the table
+        (not an arm's own links, nor its base on the table): :meth:`clearance_seen`. Pairs
+        farther than ``reach`` (m) are not measured."""
+        self._watch_every = int(every)
+        self._watch_reach = float(reach)
+        self._seen = None
+
+    def clearance_seen(self) -> tuple[float, str, str, float] | None:
+        """(distance m, arm body, other body, t s) of the closest pair seen, or None."""
+        return self._seen
+
+    def _ignored(self, arm: int, other: int, link: int) -> bool:
+        """Pairs the watch leaves out (a subclass adds its own: what a hand holds)."""
+        return other == self.table and link in (-1, 0, 1)
+
+    def _watch(self) -> None:
+        cid = self.cid
+        bodies = [b for b in self.body_names]
+        for i, a in enumerate(self.arms):
+            for other in bodies:
+                if other == a.body or (other in self._arm_bodies and other < a.body):
+                    continue
+                for c in pb.getClosestPoints(a.body, other, self._watch_reach, physicsClientId=cid):
+                    d = float(c[8])
+                    if self._seen is not None and d >= self._seen[0]:
+                        continue
+                    if self._ignored(i, other, c[3]):
+                        continue
+                    name_b = self.body_names.get(other, f"body {other}")
+                    if other in self._arm_bodies:
+                        name_b += " " + self._link_name(other, c[4])
+                    self._seen = (d, f"arm '{a.name}' {a.link_names.get(c[3], str(c[3]))}", name_b, self._t)
+
+    def _link_name(self, body: int, link: int) -> str:
+        for a in self.arms:
+            if a.body == body:
+                return a.link_names.get(link, str(link))
+        return str(link)
 
     def push(self, arm: int, force: np.ndarray, t_start: float, duration: float) -> None:
         """Apply ``force`` (3,) N, world frame, at the tool of arm ``arm`` during

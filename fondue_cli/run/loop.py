@@ -233,6 +233,9 @@ class Run:
         t0 = backend.time
         for tr, settled in zip(self.trackers, self.settlers):
             tr.start(t0, integral=settled.s)
+        watch = getattr(backend, "watch_clearance", None)
+        if watch is not None and self.plan.collision is not None:
+            watch()  # the simulator's own closest distances, beside the planned ones
         lanes = self._lanes(self.trackers)
         cycle, on_cycle = self._cycle, self.on_cycle
         stop = OK
@@ -317,8 +320,9 @@ class Run:
             duration = max(0, self.tracked - 1) * self.dt
         else:
             duration = self.tracked * self.dt
+        seen = getattr(self.backend, "clearance_seen", None)
         return RunResult(self.task, self.plan, self.record, self.controller, self.backend.name,
-                         self.model_error, outcome, duration, self.wall)
+                         self.model_error, outcome, duration, self.wall, seen() if seen is not None else None)
 
     # ------------------------------------------------------------------ the cycle
 

@@ -78,6 +78,8 @@ class RunResult:
     outcome: Outcome
     duration_s: float  # tracked motion time (s)
     wall_s: float  # wall time of the tracked motion (s)
+    #: the simulator's closest pair while tracking (distance m, body, body, t s), if it watched
+    clearance_seen: tuple[float, str, str, float] | None = None
 
     @property
     def ok(self) -> bool:

@@ -104,7 +104,21 @@ def build_report(result: RunResult, log: str | None = None) -> dict[str, Any]:
         "arms": arm_figures(result),
         "log": log,
         "stop_kind": result.stop_kind,
+        **({"clearance": clearance_figures(result)} if result.plan.collision is not None else {}),
     }
+
+
+def clearance_figures(result: RunResult) -> dict[str, Any]:
+    """The planned closest pair with the scene and the other arms (capsules), and the one the
+    simulator saw (its meshes' closest points, every 10 ms of the tracked motion)."""
+    c = result.plan.collision
+    planned = min(c.per_arm.values(), key=lambda x: x[0]) if c.per_arm else (float("inf"), ("", ""), 0.0)
+    out: dict[str, Any] = {"planned_min_m": planned[0], "planned_pair": list(planned[1]), "planned_t": planned[2],
+                           "between_samples_m": c.between_samples}
+    seen = result.clearance_seen
+    if seen is not None:
+        out.update(simulated_min_m=seen[0], simulated_pair=[seen[1], seen[2]], simulated_t=seen[3])
+    return out
 
 
 def format_summary(report: dict[str, Any]) -> str:
@@ -112,6 +126,13 @@ def format_summary(report: dict[str, Any]) -> str:
     lines = [f"{report['task']}: {report['controller']} on {report['backend']}"
              + (f", model error {report['model_error']:g}" if report["model_error"] else "")
              + f" — {report['duration_s']:.3f} s tracked"]
+    cl = report.get("clearance")
+    if cl:
+        line = f"  clearance: planned {cl['planned_min_m'] * 100:.1f} cm ({cl['planned_pair'][0]} – {cl['planned_pair'][1]})"
+        if "simulated_min_m" in cl:
+            line += (f"; the simulator saw {cl['simulated_min_m'] * 100:.1f} cm "
+                     f"({cl['simulated_pair'][0]} – {cl['simulated_pair'][1]})")
+        lines.append(line)
     for name, a in report["arms"].items():
         pe, oe = a["position_error_m"], a["orientation_error_rad"]
         if pe["median"] is None:
