@@ -35,7 +35,7 @@ def plan_once(knot_dt: float, form: str) -> dict:
     text = (ROOT / "benchmarks" / "bimanual.yaml").read_text().replace("knot_dt: 0.01", f"knot_dt: {knot_dt}")
     task = load_task_text(text, f"bimanual@{knot_dt * 1e3:g}ms.yaml")
     t0 = time.perf_counter()
-    plan = plan_task(task, form=form)
+    plan = plan_task(task, form=form, joints=False)  # the position QP's two forms
     wall = time.perf_counter() - t0
     s = plan.solver
     assert plan.satisfied, f"{form} at {knot_dt}: constraints missed"
@@ -52,6 +52,34 @@ def cli_seconds(task: Path, repeat: int = 3) -> float:
                        stdout=subprocess.DEVNULL, cwd=ROOT)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def whole_arm() -> None:
+    """The whole-arm stage of the 5 s bimanual plan (10 ms knots): the joints (roll-out, SQP,
+    every sample), the collision check of its 5,001 samples, against the hands' QP alone."""
+    from fondue_cli.planning.clearance import SceneClearance, scene_model
+
+    task = load_task_text((ROOT / "benchmarks" / "bimanual.yaml").read_text(), "bimanual.yaml")
+    plan_task(task)  # warm up
+    t0 = time.perf_counter()
+    hands = plan_task(task, joints=False)
+    t_hands = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    plan = plan_task(task)
+    t_whole = time.perf_counter() - t0
+    scene = SceneClearance(scene_model(task))
+    q = {a: jt.q for a, jt in plan.joints.items()}
+    checks = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        scene.model.sweep(q, threshold=scene.largest + scene.threshold)
+        checks.append(time.perf_counter() - t0)
+    n = len(next(iter(q.values())))
+    print(f"{'whole-arm bimanual plan (plan_task), hands QP alone ' + format(t_hands, '.3f') + ' s':<60} "
+          f"{'':>8} {t_whole:>9.3f}s ({t_whole / t_hands:.1f}x)")
+    print(f"{f'collision check of the 5 s two-arm plan, {n} samples, {len(scene.model.pairs)} pairs':<60} "
+          f"{'< 0.3 s':>8} {statistics.median(checks):>9.3f}s")
+    del hands
 
 
 def main() -> None:
@@ -89,6 +117,7 @@ def main() -> None:
         ratio = (de10["build"] + de10["solve"]) / (sp10["build"] + sp10["solve"])
         print(f"{'sparse vs condensed at knot_dt = 10 ms (total)':<60} {'>= 50x':>8} {ratio:>9.0f}x")
     print(f"{'full-resolution bimanual plan (plan_task)':<60} {'< 1 s':>8} {full['wall']:>9.3f}s")
+    whole_arm()
     worst = 0.0
     for task in sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p)):
         try:
