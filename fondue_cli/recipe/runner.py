@@ -82,6 +82,7 @@ class RecipeRunner:
                        arm_models(_placeholder_task(recipe), model_error, seed).items()}
         self.result = RecipeResult(recipe)
         self.t0 = world.time
+        self._plans: dict[tuple, object] = {}  # repeated motions from the same place: one plan
 
     # ------------------------------------------------------------------ the world's state
 
@@ -171,9 +172,12 @@ class RecipeRunner:
             return False, "; ".join(d.message for d in diags.items[:3]), None
         task = _with_every_arm(task, starts, self.recipe.scene.bases)
         q_now = arm_joints(self.world)
+        key = self._plan_key(step, q_now)
         try:
-            scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
-            plan = plan_task(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
+            plan = self._plans.get(key)
+            if plan is None:
+                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                plan = self._plans[key] = plan_task(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
         except FondueError as err:
             return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
@@ -183,6 +187,17 @@ class RecipeRunner:
         if run.stopped:
             return False, run.reason, run
         return True, None, run
+
+    def _plan_key(self, step: rc.MoveStep, q_now: dict[str, np.ndarray]) -> tuple:
+        """What a motion's plan depends on: the step, where the arms are (to 1e-5 rad) and
+        where the objects are and what the hands hold (to 0.01 mm). A repeated step from the
+        same place in the same kitchen (a stirring round) reuses its plan: its start differs
+        from the arms' by the tracking error, which the move to the start takes up."""
+        arms = tuple((name, tuple(np.round(q, 5))) for name, q in sorted(q_now.items()))
+        objects = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5)))
+                        for name, (p, q) in sorted(self.world.poses.items()))
+        held = tuple(sorted((i, h.name) for i, h in self.world.held.items()))
+        return (step.path, arms, objects, held)
 
     def _wait(self, until, timeout: float, name: str) -> tuple[bool, str | None, None]:
         t0 = self.world.time
