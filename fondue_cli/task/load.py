@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.constraints import ConstraintReader
@@ -25,7 +25,7 @@ from fondue_cli.task.poses import read_objects, read_orientation, read_pose
 from fondue_cli.task.reach import check_reach as reach
 from fondue_cli.task.reach import home_pose
 from fondue_cli.task.reader import Reader
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 FORMAT_VERSION = 1
 SYSTEMS = ("double_integrator", "single_integrator")
@@ -35,19 +35,14 @@ DEFAULT_DT = 0.001
 DEFAULT_KNOT_DT = 0.01
 DEFAULT_CONTROL_WEIGHT = 1e-6
 MAX_KNOTS = 100_001
+MAX_HORIZON = 1000  # control steps of the mpc horizon (1 s at 1 kHz)
+MAX_SAMPLES = 10_000_001  # control samples of one motion (10 000 s at 1 kHz)
 
 
 def load_task(path: str | Path, check_reach: bool = True) -> m.Task:
     """Read, parse and validate a task file; raise FondueError listing every mistake."""
-    path = Path(path)
     file = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FondueError([Diagnostic(f"no such file: {file}", None, "check the path")])
-    except (OSError, UnicodeDecodeError) as err:
-        raise FondueError([Diagnostic(f"cannot read {file}: {err}", None, None)])
-    return load_task_text(text, file, check_reach=check_reach)
+    return load_task_text(read_source(path), file, check_reach=check_reach)
 
 
 def load_task_text(text: str, file: str = "<task>", check_reach: bool = True) -> m.Task:
@@ -154,19 +149,47 @@ class _TaskBuilder:
         return knot_dt, weight
 
     def _timing(self, top: YMap, duration: float | None, dt: float | None, knot_dt: float | None) -> None:
-        """knot_dt must be a whole multiple of dt and divide the duration."""
+        """knot_dt must be a whole multiple of dt and divide the duration.
+
+        The ratios are checked for size before anything is rounded: a duration of 1e308 s
+        or a dt of 1e-320 s gives ratios that are infinite (or beyond exact integers), and
+        each is reported at the value that makes it so.
+        """
         r = self.r
         if dt is None or knot_dt is None or duration is None:
             return
         where = top.get("planner").get("knot_dt") if isinstance(top.get("planner"), YMap) and \
             "knot_dt" in top.get("planner") else top.get("planner") or top.get("duration")
+        steps = duration / knot_dt
         ratio = knot_dt / dt
+        if steps < 1 - 1e-9:
+            r.error(f"duration = {duration:g} s is shorter than one knot interval "
+                    f"(planner.knot_dt = {knot_dt:g} s)", top.get("duration"),
+                    f"a motion lasts at least one knot_dt: use a duration of {knot_dt:g} s or more, "
+                    "or a smaller planner.knot_dt")
+            return
+        if not steps < MAX_KNOTS:  # also inf: nothing below may round it
+            need = duration / (MAX_KNOTS - 1)  # the smallest knot_dt that would do
+            count = f"{steps:.3g}" if math.isfinite(steps) else "an infinite number of"
+            r.error(f"duration = {duration:g} s at planner.knot_dt = {knot_dt:g} s is {count} knot "
+                    f"intervals, more than fondue plans ({MAX_KNOTS - 1})",
+                    where if need <= 1.0 else top.get("duration"),
+                    f"use a larger planner.knot_dt (at least {need:.3g} s)" if need <= 1.0 else
+                    "a motion of fondue lasts seconds or minutes: give the duration in seconds")
+            return
+        if not ratio * (steps + 1) <= MAX_SAMPLES:
+            n = ratio * steps + 1
+            count = f"{n:.3g}" if math.isfinite(n) else "an infinite number of"
+            r.error(f"dt = {dt:g} s gives {count} control samples, more than fondue "
+                    f"plans ({MAX_SAMPLES})", top.get("dt") or where,
+                    f"the Panda's control period is {DEFAULT_DT:g} s; use dt of at least "
+                    f"{duration / (MAX_SAMPLES - 1):.3g} s")
+            return
         ok = True
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             r.error(f"planner.knot_dt = {knot_dt:g} s is not a whole multiple of dt = {dt:g} s",
                     where, f"use e.g. knot_dt: {max(1, round(ratio)) * dt:g}")
             ok = False
-        steps = duration / knot_dt
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
             lower = max(1, math.floor(steps))
             r.error(f"planner.knot_dt = {knot_dt:g} s does not divide duration = {duration:g} s "
@@ -287,7 +310,8 @@ class _TaskBuilder:
             if "controller" in tm else d.controller
         priority = r.string(tm.get("priority"), "tracking.priority", PRIORITIES) \
             if "priority" in tm else d.priority
-        horizon = r.integer(tm.get("horizon"), "tracking.horizon", lo=2) if "horizon" in tm else d.horizon
+        horizon = r.integer(tm.get("horizon"), "tracking.horizon", lo=2, hi=MAX_HORIZON) \
+            if "horizon" in tm else d.horizon
         pe = r.number(tm.get("max_position_error"), "tracking.max_position_error", positive=True,
                       unit="m") if "max_position_error" in tm else d.max_position_error
         oe = r.number(tm.get("max_orientation_error"), "tracking.max_orientation_error",

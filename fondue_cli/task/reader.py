@@ -16,6 +16,16 @@ from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq
 
 
+#: No number of a task, recipe or scene is larger: ±1e9 (of any unit) keeps squares and
+#: products of the planner's rows far from overflow; lengths are bounded more tightly by
+#: ``MAX_LENGTH`` (the arms reach about a metre).
+MAX_MAGNITUDE = 1e9
+MAX_LENGTH = 1e3  # m: positions, centres, offsets, distances
+MAX_COUNT = 1_000_000  # a whole number that counts something (repeats, retries)
+#: Unknown keys of one mapping reported one by one (with "did you mean"); the rest in one line.
+MAX_UNKNOWN_KEYS = 20
+
+
 class Reader:
     """Reads typed values from nodes, collecting diagnostics in ``diags``."""
 
@@ -44,11 +54,15 @@ class Reader:
             return None
         required, optional = list(required), list(optional)
         known = required + optional
-        for key in node.keys():
-            if key not in known:
-                close = difflib.get_close_matches(key, known, n=1)
-                hint = f"did you mean '{close[0]}'?" if close else f"known keys: {', '.join(known)}"
-                self.error(f"unknown key '{key}' in {what}", node.key_mark(key), hint)
+        unknown = [key for key in node.keys() if key not in known]
+        for key in unknown[:MAX_UNKNOWN_KEYS]:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"did you mean '{close[0]}'?" if close else f"known keys: {', '.join(known)}"
+            self.error(f"unknown key '{key}' in {what}", node.key_mark(key), hint)
+        if len(unknown) > MAX_UNKNOWN_KEYS:
+            rest = unknown[MAX_UNKNOWN_KEYS:]
+            self.error(f"{len(rest)} more unknown keys in {what} ('{rest[0]}' … '{rest[-1]}')",
+                       node.key_mark(rest[0]), f"known keys: {', '.join(known)}")
         for key in required:
             if key not in node:
                 self.error(f"{what} is missing the required key '{key}'", node,
@@ -75,16 +89,31 @@ class Reader:
         lo: float | None = None,
         hi: float | None = None,
         unit: str = "",
+        size_unit: str | None = None,
     ) -> float | None:
+        """A finite number (and positive, ..., between lo and hi when asked), not larger in
+        size than :data:`MAX_LENGTH` for metres or :data:`MAX_MAGNITUDE` otherwise
+        (``size_unit``: the unit of that bound when ``unit`` is not given, as for the entries
+        of a vector)."""
         if node is None:
             return None
         v = node.value if isinstance(node, YScalar) else None
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.error(f"{what} must be a number{_unit(unit)}, not {node.describe()}", node)
             return None
+        size_unit = unit if size_unit is None else size_unit
+        limit = _limit(size_unit)
+        if isinstance(v, int) and abs(v) > limit:  # also beyond a float: 10**400
+            self.error(f"{what} = {_digits(v)} is larger than fondue reads (at most {limit:g}"
+                       f"{' ' + size_unit if size_unit else ''} in size)", node)
+            return None
         v = float(v)
         if not math.isfinite(v):
             self.error(f"{what} must be a finite number, not {v}", node)
+            return None
+        if abs(v) > limit:
+            self.error(f"{what} = {v:g} is larger than fondue reads (at most {limit:g}"
+                       f"{' ' + size_unit if size_unit else ''} in size)", node)
             return None
         if positive and not v > 0:
             self.error(f"{what} must be positive, not {v:g}", node)
@@ -97,7 +126,9 @@ class Reader:
             return None
         return v
 
-    def integer(self, node: YNode | None, what: str, *, lo: int | None = None) -> int | None:
+    def integer(self, node: YNode | None, what: str, *, lo: int | None = None,
+                hi: int = MAX_COUNT) -> int | None:
+        """A whole number in [lo, hi] (a count: at most :data:`MAX_COUNT` unless told)."""
         if node is None:
             return None
         v = node.value if isinstance(node, YScalar) else None
@@ -105,7 +136,10 @@ class Reader:
             self.error(f"{what} must be a whole number, not {node.describe()}", node)
             return None
         if lo is not None and v < lo:
-            self.error(f"{what} must be at least {lo}, not {v}", node)
+            self.error(f"{what} must be at least {lo}, not {_digits(v)}", node)
+            return None
+        if v > hi:
+            self.error(f"{what} must be at most {hi}, not {_digits(v)}", node)
             return None
         return v
 
@@ -152,7 +186,7 @@ class Reader:
             if allow_null and isinstance(item, YScalar) and item.value is None:
                 out[i] = np.nan
                 continue
-            v = self.number(item, f"entry {i + 1} of {what}")
+            v = self.number(item, f"entry {i + 1} of {what}", size_unit=unit)
             if v is None:
                 ok = False
             else:
@@ -170,6 +204,18 @@ class Reader:
                 self.error(f"{what} must have at least one row", node)
             return None
         return np.array(rows)
+
+
+def _digits(v: int) -> str:
+    """A whole number for a message, shortened when it has many digits."""
+    if abs(v) < 10 ** 30:
+        return str(v)
+    return f"{'-' if v < 0 else ''}a number of about {int(abs(v).bit_length() * 0.30103) + 1} digits"
+
+
+def _limit(unit: str) -> float:
+    """The largest magnitude a number of this unit may have."""
+    return MAX_LENGTH if unit == "m" else MAX_MAGNITUDE
 
 
 def _unit(unit: str) -> str:

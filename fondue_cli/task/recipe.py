@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.errors import Diagnostics, FondueError, Mark
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
@@ -118,20 +118,15 @@ class Recipe:
 def is_recipe(path: str | Path) -> bool:
     """Whether a YAML file is a recipe (it has a top-level ``recipe:`` key)."""
     try:
-        head = Path(path).read_text(encoding="utf-8")
-    except OSError:
+        head = read_source(path)
+    except FondueError:  # unreadable: loading it as a task reports why
         return False
     return any(line.startswith("recipe:") for line in head.splitlines())
 
 
 def load_recipe(path: str | Path, check_reach: bool = True) -> Recipe:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FondueError([Diagnostic(f"no such file: {path}", None, "check the path")])
-    except (OSError, UnicodeDecodeError) as err:
-        raise FondueError([Diagnostic(f"cannot read {path}: {err}", None, None)])
+    text = read_source(path)
     diags = Diagnostics(str(path))
     recipe = _RecipeBuilder(Reader(diags), str(path), text).build(parse_yaml(text, str(path)), check_reach)
     diags.raise_if_any()
@@ -190,14 +185,18 @@ class _RecipeBuilder:
     def _scene(self, node: YNode | None) -> Scene | None:
         if isinstance(node, YScalar) and isinstance(node.value, str):
             path = self.dir / node.value
+            if not path.exists():
+                self.r.error(f"the scene file {node.value} does not exist (looked for {path})", node,
+                             "scene paths are relative to the recipe's folder")
+                return None
+            if not path.is_file():
+                self.r.error(f"the scene {node.value} is not a file (looked for {path})", node,
+                             "name the scene's YAML file, e.g. scenes/fonduebot.yaml")
+                return None
             try:
                 return load_scene(path)
             except FondueError as err:
-                if not path.exists():
-                    self.r.error(f"the scene file {node.value} does not exist (looked for {path})", node,
-                                 "scene paths are relative to the recipe's folder")
-                else:
-                    self.r.diags.extend(err.diagnostics)
+                self.r.diags.extend(err.diagnostics)
                 return None
         return read_scene(node, self.file, self.r, "scene")
 
@@ -258,13 +257,16 @@ class _RecipeBuilder:
         if rel is None:
             return None
         path = self.dir / rel
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError:
+        if not path.is_file():
             self.r.error(f"{what}: no such task file {rel} (looked for {path})", node,
                          "task paths are relative to the recipe's folder")
             return None
-        root = parse_yaml(text, str(path))
+        try:
+            text = read_source(path)
+            root = parse_yaml(text, str(path))
+        except FondueError as err:  # the task file's own mistakes, at their places in it
+            self.r.diags.extend(err.diagnostics)
+            return None
         if isinstance(root, YMap) and "fondue" in root.entries:
             root = YMap(root.mark, {k: v for k, v in root.entries.items() if k != "fondue"}, root.key_marks)
         arms = tuple(root.get("arms").keys()) if isinstance(root, YMap) and isinstance(root.get("arms"), YMap) else ()
@@ -338,7 +340,9 @@ class _RecipeBuilder:
         except ex.ExpressionError as err:
             r.error(f"{what}: {err}", Mark(node.mark.file, node.mark.line, node.mark.column + err.column - 1))
             return None
-        unknown = sorted(e.names - self.names)
+        # without a scene (it could not be read: reported once, at `scene:`) its names are
+        # unknown, and every condition reading one would only repeat that
+        unknown = sorted(e.names - self.names) if self.scene is not None else []
         for n in unknown:
             close = difflib.get_close_matches(n, sorted(self.names), n=1)
             r.error(f"{what} reads '{n}', which neither the parameters nor the scene define", node,

@@ -29,14 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION
 from fondue_cli.task.poses import read_orientation, read_shape
 from fondue_cli.task.reader import Reader
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 CONTENTS = ("wine_ml", "cheese_g")  # what pours from one object into another
 
@@ -108,11 +108,7 @@ def world_objects(scene: Scene, poses: dict[str, tuple[np.ndarray, np.ndarray]] 
 
 def load_scene(path: str | Path) -> Scene:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise FondueError([Diagnostic(f"cannot read the scene {path}: {err.strerror or err}", None,
-                                      "check the path (relative paths are from the recipe's folder)")])
+    text = read_source(path, "the scene")
     diags = Diagnostics(str(path))
     scene = read_scene(parse_yaml(text, str(path)), str(path), Reader(diags))
     diags.raise_if_any()
