@@ -98,7 +98,7 @@ def test_a_motion_is_checked_where_the_previous_step_left_the_arm(recipe_dir, ru
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.1}
 """)
     res = run_cli("validate", str(f))
-    assert res.code == 2, res.err
+    assert res.code == 3, res.err  # infeasible, as `fondue plan` and the docs say (was 2: issue 15)
     assert "step 1 ('test: move 1') cannot be planned" in res.err
     assert f"{f}:8:28: error: conflicts: start of arm 'right'" in res.err  # the previous goal
     assert "conflicts: constraints[0] (halfspace" in res.err

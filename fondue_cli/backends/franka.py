@@ -1004,9 +1004,9 @@ def run_cli(task_file: str, *, robots: tuple[str, ...], controller: str | None, 
         summary = head + "\n" + extra + (sep + tail if sep else "")
     echo(summary)
     if report_file:
-        with open(report_file, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
+        from fondue_cli.output.atomic import write_text
+
+        write_text(report_file, json.dumps(report, indent=2) + "\n")
     if run.fault is not None:
         raise FondueError(f"run stopped: {run.fault.message}", exit_code=run.fault.exit_code)
     if result.stopped:

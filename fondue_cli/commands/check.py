@@ -23,6 +23,7 @@ import numpy as np
 
 from fondue_cli.errors import FondueError
 from fondue_cli.exceptions import HandshakeError
+from fondue_cli.output.atomic import write_text
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skipped"
 
@@ -276,11 +277,11 @@ def check(backend: str, robots: tuple[str, ...], realtime: str, recover: bool, n
               "checks": checks, "environment": env, "robots": sections}
     md = _markdown(report)
     if md_file:
-        Path(md_file).write_text(md)
+        write_text(md_file, md)
         click.echo(f"report: {md_file}")
     else:
         click.echo(md, nl=False)
     if json_file:
-        Path(json_file).write_text(json.dumps(report, indent=2, default=float) + "\n")
+        write_text(json_file, json.dumps(report, indent=2, default=float) + "\n")
     if not report["ok"]:
         raise FondueError("fondue check: some checks failed (see the report above)", exit_code=1)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import click
 
-from fondue_cli.errors import Diagnostic, FondueError
-
 
 @click.command("plan")
 @click.argument("task_file", metavar="TASK", type=click.Path(dir_okay=False))
@@ -20,34 +18,39 @@ from fondue_cli.errors import Diagnostic, FondueError
               "thesis's LQT/MPC in the tangent space of each knot (for reference).")
 def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None, qp_form: str,
          orientation_method: str) -> None:
-    """Plan the optimal trajectory of TASK and print what it achieves."""
+    """Plan the optimal trajectory of TASK and print what it achieves.
+
+    A plan that misses a constraint is refused (exit 3, like `fondue validate`) and no file
+    is written; the files are written together, or none of them.
+    """
+    from fondue_cli.output.atomic import staged
     from fondue_cli.output.summary import plan_summary
     from fondue_cli.planning.plan import plan_task
+    from fondue_cli.planning.verdict import refuse_unsatisfied
     from fondue_cli.task.load import load_task
 
     task = load_task(task_file)
     result = plan_task(task, form=qp_form, orientation=orientation_method)
     click.echo(plan_summary(result))
-    if output and output.endswith(".mcap"):
-        from fondue_cli.logs.plan_log import write_plan_log
+    refuse_unsatisfied(result)
+    wrote: list[str] = []
+    with staged() as out:
+        if output and output.endswith(".mcap"):
+            from fondue_cli.logs.plan_log import write_plan_log
 
-        n = write_plan_log(result, output, knots=knots)
-        click.echo(f"  wrote {output} (MCAP log: the plan's poses at {n} instants per arm; "
-                   f"fondue log view {output})")
-    elif output:
-        from fondue_cli.output.planfile import write_plan
+            n = write_plan_log(result, out.path(output), knots=knots)
+            wrote.append(f"  wrote {output} (MCAP log: the plan's poses at {n} instants per arm; "
+                         f"fondue log view {output})")
+        elif output:
+            from fondue_cli.output.planfile import write_plan
 
-        write_plan(result, output, knots=knots)
-        what = f"{result.timeline.K} knots" if knots else f"{result.timeline.N} samples"
-        click.echo(f"  wrote {output} ({what} per arm)")
-    if plot_file:
-        from fondue_cli.output.plot import plot_plan
+            write_plan(result, out.path(output), knots=knots)
+            what = f"{result.timeline.K} knots" if knots else f"{result.timeline.N} samples"
+            wrote.append(f"  wrote {output} ({what} per arm)")
+        if plot_file:
+            from fondue_cli.output.plot import plot_plan
 
-        plot_plan(result, plot_file)
-        click.echo(f"  wrote {plot_file}")
-    if not result.satisfied:
-        bad = [r for r in result.items if not r.satisfied]
-        raise FondueError([Diagnostic(
-            f"the solver's answer misses {len(bad)} constraint(s) by more than 1e-6 "
-            f"(worst {max(r.residual for r in bad):.2e}): " + ", ".join(r.label for r in bad),
-            None, "this is a numerical problem: try a larger planner.knot_dt", task.file)], exit_code=3)
+            plot_plan(result, str(out.path(plot_file)))
+            wrote.append(f"  wrote {plot_file}")
+    for line in wrote:
+        click.echo(line)

@@ -112,8 +112,8 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         plot_result(result, plot_file)
     click.echo(format_summary(report))
     if report_file:
-        with open(report_file, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
+        from fondue_cli.output.atomic import write_text
+
+        write_text(report_file, json.dumps(report, indent=2) + "\n")
     if result.stopped:
         raise FondueError(f"run stopped: {result.reason}", exit_code=4)

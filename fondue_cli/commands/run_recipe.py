@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from fondue_cli.errors import FondueError
+from fondue_cli.output.atomic import write_text
 
 
 def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
@@ -75,7 +76,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
         state_file = None
         if not result.ok:
             state_file = Path(f"{recipe.name}.resume.json")
-            state_file.write_text(json.dumps(snapshot(world)))
+            write_text(state_file, json.dumps(snapshot(world)))
     click.echo(format_recipe_summary(report))
     if plot_file:
         from fondue_cli.recipe.plot import plot_recipe
@@ -83,7 +84,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
         plot_recipe(result, report, plot_file)
         click.echo(f"  wrote {plot_file}")
     if report_file:
-        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")
+        write_text(report_file, json.dumps(report, indent=2) + "\n")
     if not result.ok:
         failed = next((s for s in reversed(result.steps) if not s.ok), None)
         idx = next((i for i, s in enumerate(recipe.steps) if failed and s.path == failed.path.split(".")[0]), 0)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 
+from fondue_cli.output.atomic import write_text
 from fondue_cli.task.model import CONTROLLERS
 
 
@@ -36,4 +36,4 @@ def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_fi
     for reason, count in report["failures"].items():
         click.echo(f"  {count} failed at {reason}")
     if report_file:
-        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")
+        write_text(report_file, json.dumps(report, indent=2) + "\n")

@@ -18,17 +18,19 @@ def validate(files: tuple[str, ...], no_plan: bool) -> None:
     from fondue_cli.task.recipe import is_recipe
 
     bad: list[Diagnostic] = []
+    codes: set[int] = set()
     for path in files:
         try:
             summary = _recipe(path, no_plan) if is_recipe(path) else _task(path, no_plan)
         except FondueError as err:
             bad.extend(err.diagnostics)
+            codes.add(err.exit_code)
             n = len(err.diagnostics)
             click.echo(f"FAIL {path}: {n} problem{'s' if n != 1 else ''}", err=True)
             continue
         click.echo(f"ok   {path}: {summary}")
-    if bad:
-        raise FondueError(bad, exit_code=2)
+    if bad:  # 2 for a malformed file, 3 when every file is well formed but one is infeasible
+        raise FondueError(bad, exit_code=2 if 2 in codes else max(codes))
 
 
 def _plural(n: int, word: str) -> str:
@@ -36,17 +38,17 @@ def _plural(n: int, word: str) -> str:
 
 
 def _task(path: str, no_plan: bool) -> str:
-    from fondue_cli.planning.plan import plan_task
+    from fondue_cli.planning.verdict import feasible_plan
     from fondue_cli.task.load import load_task
 
     task = load_task(path)
     if not no_plan:
-        plan_task(task)  # raises with the conflicting constraints if infeasible
+        feasible_plan(task)  # the verdict of `fondue plan` and `fondue run`: exit 3 if refused
     return f"{_plural(len(task.arms), 'arm')}, {_plural(len(task.constraints), 'constraint')}, {task.K} knots"
 
 
 def _recipe(path: str, no_plan: bool) -> str:
-    from fondue_cli.planning.plan import plan_task
+    from fondue_cli.planning.verdict import feasible_plan
     from fondue_cli.task.recipe import load_recipe
 
     recipe = load_recipe(path)
@@ -54,7 +56,7 @@ def _recipe(path: str, no_plan: bool) -> str:
     if not no_plan:
         for step_path, task in recipe.previews:
             try:
-                plan_task(task)
+                feasible_plan(task)
             except FondueError as err:
                 problems.append(Diagnostic(f"step {step_path} ('{task.name}') cannot be planned:",
                                            None, None, path))

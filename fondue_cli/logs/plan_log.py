@@ -8,6 +8,7 @@ and the inputs (task file, plan summary, versions) as metadata.
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import numpy as np
@@ -18,8 +19,9 @@ def write_plan_log(plan, path: str | os.PathLike, knots: bool = False) -> int:
     from fondue_cli.logs.writer import RunLogWriter
 
     task = plan.task
-    with RunLogWriter(path, task, plan, info={"kind": "plan", "orientation_method": plan.orientation_method,
-                                              "qp_form": plan.solver.form}) as w:
+    w = RunLogWriter(path, task, plan, info={"kind": "plan", "orientation_method": plan.orientation_method,
+                                             "qp_form": plan.solver.form})
+    try:
         w.step_started(0.0, "plan")
         trs = {name: (ap.knots if knots else ap.samples) for name, ap in plan.arms.items()}
         t = next(iter(trs.values())).t
@@ -28,4 +30,11 @@ def write_plan_log(plan, path: str | os.PathLike, knots: bool = False) -> int:
             w.write_targets(t[sl], {name: (tr.position[sl], tr.orientation[sl]) for name, tr in trs.items()})
         w.step_finished(float(t[-1]) if len(t) else 0.0, "plan", bool(plan.satisfied),
                         None if plan.satisfied else "the solver's answer misses constraints")
+    except BaseException:  # no log of a plan that was not written whole: not even a partial one
+        with contextlib.suppress(Exception):
+            w.close(ended="aborted", rename=False)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(w.partial)
+        raise
+    w.close()
     return int(np.size(t))

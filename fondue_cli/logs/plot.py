@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fondue_cli.logs.load import ArmData, LogData
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.robot import panda
 
 ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
@@ -134,8 +135,11 @@ def plot_data(data: LogData, out: str | Path) -> None:
         elif e["level"] in ("error", "fatal"):
             for ax in (axe, axt, axc):
                 ax.axvline(e["t_s"], color="tab:red", lw=1.0)
-    fig.savefig(str(out), bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def _error_panel(ax, a: ArmData, name: str, color: str) -> None:

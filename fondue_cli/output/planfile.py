@@ -13,6 +13,7 @@ import json
 import math
 from pathlib import Path
 
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 
@@ -91,9 +92,6 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
 
 def write_plan(plan: Plan, path: str | Path, knots: bool = False) -> None:
     """Write the plan file (atomically: a partial file never replaces a good one)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
         json.dump(plan_dict(plan, knots), f, separators=(",", ":"))
         f.write("\n")
-    tmp.replace(path)

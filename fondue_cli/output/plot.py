@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.planning.plan import Plan
 from fondue_cli.task import model as m
 
@@ -93,8 +94,11 @@ def plot_plan(plan: Plan, path: str) -> None:
     fig.suptitle(f"{task.name}: {task.duration:g} s, {task.system}, knots every "
                  f"{task.knot_dt * 1e3:g} ms — {sv.status}, {sv.seconds * 1e3:.1f} ms, {ok}",
                  fontsize=12)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 8, length: float = 0.05) -> None:

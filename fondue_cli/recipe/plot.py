@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.run.record import TRACK
 
 
@@ -43,5 +44,8 @@ def plot_recipe(result, report: dict, path: str) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle(f"recipe '{report['task']}': {'done' if report['ok'] else 'stopped'} — "
                  f"{len(report['steps'])} steps, {report['duration_s']:.0f} s simulated")
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)

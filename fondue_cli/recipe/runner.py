@@ -18,8 +18,9 @@ from typing import Callable
 import numpy as np
 
 from fondue_cli.errors import Diagnostics, FondueError
+from fondue_cli.exceptions import ExpressionError
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.planning.plan import plan_task
+from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import RunResult, arm_models, run_plan
 from fondue_cli.run.record import Event
@@ -125,7 +126,10 @@ class RecipeRunner:
             label = f"{step.path} {step.name}"
             if self.log is not None:
                 self.log.step_started(t0, label)
-            ok, reason, run = self._run(step)
+            try:
+                ok, reason, run = self._run(step)
+            except ExpressionError as err:  # a condition with no value now (division by zero, ...)
+                ok, reason, run = False, str(err), None
             res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run)
             self.result.steps.append(res)
             self._note_temperature()
@@ -169,7 +173,7 @@ class RecipeRunner:
             return False, "; ".join(d.message for d in diags.items[:3]), None
         task = _with_every_arm(task, starts, self.recipe.scene.bases)
         try:
-            plan = plan_task(task)
+            plan = feasible_plan(task)
         except FondueError as err:
             return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None

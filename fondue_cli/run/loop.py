@@ -24,7 +24,8 @@ from fondue_cli.backends.joint_path import JointPath, JointPathTracker, start_co
 from fondue_cli.backends.model_error import perturb_inertias
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.planning.plan import Plan, plan_task
+from fondue_cli.planning.plan import Plan
+from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task import model as tm
 from fondue_cli.tracking import safety
@@ -75,7 +76,7 @@ def run_task(task: tm.Task, backend, controller: str | None = None, *, model_err
         backend.read(i, states[i])
         poses[name] = models[name].tool_pose(states[i].q)
     task = with_current_starts(task, poses)
-    plan = plan_task(task)
+    plan = feasible_plan(task)  # the verdict of `fondue plan`: no motion for a refused plan
     if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first
         sink.begin(plan)
     return run_plan(plan, backend, controller, models=models, model_error=model_error, sink=sink, **kw)

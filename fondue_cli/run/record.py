@@ -117,4 +117,7 @@ class RunRecord:
         meta = dict(self.meta, dt=self.dt,
                     events=[e.__dict__ for e in self.events])
         data["meta"] = np.array(json.dumps(meta, default=str))
-        np.savez_compressed(path, **data)
+        from fondue_cli.output.atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **data)

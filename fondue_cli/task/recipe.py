@@ -22,6 +22,7 @@ expression's names are known, every gripper names an arm and an object of the sc
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,6 +166,14 @@ class _RecipeBuilder:
                         r.error(f"objects.{obj.name}.contents.{cname} = '{e}' reads '{n}', which is not "
                                 "a parameter of the recipe", obj.mark,
                                 f"add it under `parameters:` (known: {', '.join(params) or 'none'})")
+                    if e.names <= set(params):  # known now: evaluated as the kitchen will
+                        try:
+                            e.evaluate(params)
+                        except ex.ExpressionError as err:
+                            where = e.mark or obj.mark
+                            r.error(f"objects.{obj.name}.contents.{cname}: {err}",
+                                    Mark(where.file, where.line, where.column + err.column - 1)
+                                    if where else None)
         defaults = {k: top.get(k) for k in ("dt", "system", "planner", "tracking") if k in top}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
@@ -336,7 +345,7 @@ class _RecipeBuilder:
             r.error(f"{what} must be a condition such as `pot_temperature >= 73`", node)
             return None
         try:
-            e = ex.parse(node.value, "condition")
+            e = dataclasses.replace(ex.parse(node.value, "condition"), mark=node.mark)
         except ex.ExpressionError as err:
             r.error(f"{what}: {err}", Mark(node.mark.file, node.mark.line, node.mark.column + err.column - 1))
             return None

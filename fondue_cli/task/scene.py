@@ -24,6 +24,7 @@ Poses may be written ``relative_to`` an object or one of its frames (``wine_bott
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -177,7 +178,7 @@ def _expression(r: Reader, node: YNode, what: str, want: str = "number") -> ex.E
         r.error(f"{what} must be a number or an expression such as `70 * persons`", node)
         return None
     try:
-        return ex.parse(node.value, want)
+        return dataclasses.replace(ex.parse(node.value, want), mark=node.mark)
     except ex.ExpressionError as err:
         mark = node.mark
         r.error(f"{what}: {err}", Mark(mark.file, mark.line, mark.column + err.column - 1))
