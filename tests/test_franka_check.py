@@ -97,3 +97,28 @@ def test_fci_sim_serves_loopback_only(run_cli):
     assert res.code == 2 and "one per arm" in res.err
     res = run_cli("fci-sim", "--fault", "explode@1")
     assert res.code == 2 and "not a fault" in res.err
+
+
+def test_the_fci_client_listens_for_states_on_the_interface_that_reaches_the_robot(monkeypatch):
+    """Its UDP socket was bound to every interface (""); now to the TCP connection's own address."""
+    import socket
+
+    from fondue_cli.backends.fci.client import probe
+    from fondue_cli.backends.fci.testing import Emulator
+
+    bound = []
+    real_bind = socket.socket.bind
+
+    def bind(self, address):
+        if self.type == socket.SOCK_DGRAM:
+            bound.append(address)
+        return real_bind(self, address)
+
+    monkeypatch.setattr(socket.socket, "bind", bind)
+    with Emulator() as emu:
+        result = probe(emu.addresses[0], model=False)
+    assert result.compatible and result.state is not None  # the states arrived on that socket
+    import ipaddress
+
+    assert len(bound) == 1 and bound[0][0] not in ("", "0.0.0.0")  # not every interface
+    assert ipaddress.ip_address(bound[0][0]).is_loopback  # the interface that reaches this robot

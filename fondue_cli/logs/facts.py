@@ -38,6 +38,15 @@ class LogInfo:
     attachments: list[str] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)  # from a scan only (truncated logs)
     recovered: dict | None = None  # what a scan of a truncated log found
+    #: damaged parts (chunks failing their CRC, records that do not parse, a summary failing
+    #: its CRC): :meth:`fondue_cli.logs.recover.Damage.as_dict` each; empty when none was found
+    damaged: list[dict] = field(default_factory=list)
+    verified: bool = False  # every chunk's CRC (or the data section's) was checked
+
+    @property
+    def intact(self) -> bool:
+        """Complete, and nothing found damaged."""
+        return self.complete and not self.truncated and not self.damaged
 
     @property
     def duration_s(self) -> float:

@@ -10,6 +10,13 @@ A log without a valid footer (the run was killed, the disk filled) is *truncated
 :func:`read_info` then scans what is there (:mod:`fondue_cli.logs.recover`) and says so.
 Bad input — a missing file, not an MCAP — raises :class:`~fondue_cli.errors.FondueError`.
 
+Integrity: the summary section's CRC (in the footer) is always checked — a summary that
+fails it is not believed, and the log is scanned instead. With ``verify`` (what ``fondue log
+inspect`` does unless ``--quick``) the data section's CRC is checked too, one pass over the
+bytes without decompressing anything; only when it fails is every chunk decompressed and
+checked against its own CRC, to name the damaged ones with their time ranges and message
+counts (:class:`~fondue_cli.logs.recover.Damage`).
+
 This module imports no numpy: ``fondue log inspect`` starts in about a tenth of a second.
 """
 
@@ -18,17 +25,20 @@ from __future__ import annotations
 import io
 import os
 import struct
+import zlib
 from pathlib import Path
 
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
-from fondue_cli.logs.recover import scan
+from fondue_cli.logs.recover import Damage, Index, Recovery, describe_damage, iter_records, scan
 
 MAGIC = b"\x89MCAP0\r\n"
 FOOTER_RECORD = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
 OP_SCHEMA, OP_CHANNEL, OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX = 0x03, 0x04, 0x08, 0x0A
 OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_FOOTER = 0x0B, 0x0C, 0x0D, 0x0E, 0x02
+OP_DATA_END = 0x0F
+DATA_END_RECORD = 1 + 8 + 4  # opcode, length, data_section_crc
 _WANTED = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_METADATA_INDEX, OP_ATTACHMENT_INDEX)
 _FONDUE_META = (ch.META_RUN, ch.META_PLAN, ch.META_SUMMARY, ch.META_REPORT, "fondue.repair")
 
@@ -58,19 +68,117 @@ def check_file(path: str | os.PathLike) -> Path:
     return p
 
 
-def read_info(path: str | os.PathLike) -> LogInfo:
-    """The facts of the log at ``path`` from its summary; a scan if it is truncated."""
+def read_info(path: str | os.PathLike, verify: bool = False) -> LogInfo:
+    """The facts of the log at ``path`` from its summary; a scan if it is truncated or its
+    summary is damaged. ``verify``: also check every byte of the data section (module
+    docstring); damaged chunks are then in ``info.damaged`` and ``info.complete`` is False."""
     p = check_file(path)
     size = p.stat().st_size
     with open(p, "rb") as f:
         profile = _profile(f)
         problem = _footer_problem(f, size)
         if problem is None:
-            info = _from_summary(f, p, size, profile)
+            bad = _summary_damage(f, size)
+            if bad is not None:
+                return scan(p, f"its summary section is damaged ({bad.why}); what follows is from a scan "
+                            "of the data", profile, truncated=False, damaged=[bad])
+            try:
+                info = _from_summary(f, p, size, profile)
+            except Exception as err:  # noqa: BLE001 - a summary without a CRC that does not parse
+                bad = Damage("summary", _footer(f, size)[0], 0, f"it does not parse: {type(err).__name__}")
+                return scan(p, "its summary section is damaged; what follows is from a scan of the data",
+                            profile, truncated=False, damaged=[bad])
             if info is not None:
+                if verify:
+                    _verify(f, p, size, info)
                 return info
             problem = "it has a footer but no summary section (written without one)"
     return scan(p, problem, profile)
+
+
+def _summary_damage(f, size: int) -> Damage | None:
+    """A Damage if the summary section (and the footer's fields) fail the footer's CRC."""
+    footer_at = size - len(MAGIC) - FOOTER_RECORD
+    summary_start, _ = _footer(f, size)
+    f.seek(footer_at + 1 + 8 + 8 + 8)
+    (crc,) = struct.unpack("<I", f.read(4))
+    if summary_start == 0:
+        return None
+    if not len(MAGIC) <= summary_start <= footer_at:
+        return Damage("summary", footer_at, FOOTER_RECORD, f"the footer points at byte {summary_start}, "
+                      "outside the file")
+    if crc == 0:  # written without a summary CRC
+        return None
+    f.seek(summary_start)
+    actual = zlib.crc32(f.read(footer_at + 1 + 8 + 8 + 8 - summary_start))
+    if actual != crc:
+        return Damage("summary", summary_start, footer_at + FOOTER_RECORD - summary_start,
+                      f"CRC mismatch: stored {crc:08x}, computed {actual:08x}")
+    return None
+
+
+def summary_index(path: str | os.PathLike) -> Index | None:
+    """What an intact summary says about the data (schemas, channels, chunk offsets), for a
+    walk of a damaged log; None when there is no summary that passes its CRC."""
+    from mcap.reader import make_reader
+
+    p = Path(path)
+    size = p.stat().st_size
+    with open(p, "rb") as f:
+        if _footer_problem(f, size) is not None or _summary_damage(f, size) is not None:
+            return None
+        summary_start, _ = _footer(f, size)
+        if summary_start == 0:
+            return None
+        try:
+            summary = make_reader(f).get_summary()
+        except Exception:  # noqa: BLE001 - a summary written without a CRC that does not parse
+            return None
+    if summary is None:
+        return None
+    return Index(dict(summary.schemas), dict(summary.channels),
+                 {c.chunk_start_offset: c for c in summary.chunk_indexes}, summary_start)
+
+
+def _verify(f, p: Path, size: int, info: LogInfo) -> None:
+    """Check the data section's CRC; if it fails, find the damaged chunks and records."""
+    import mmap
+
+    summary_start, _ = _footer(f, size)
+    data_end = summary_start - DATA_END_RECORD
+    f.seek(data_end)
+    tail = f.read(DATA_END_RECORD)
+    stored = struct.unpack_from("<I", tail, 9)[0] if tail[:1] == bytes([OP_DATA_END]) else 0
+    if stored:
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            actual = zlib.crc32(memoryview(mm)[:data_end])
+        finally:
+            mm.close()
+        if actual == stored:
+            info.verified = True
+            return
+    rec = Recovery()
+    for _ in iter_records(p, rec, index=summary_index(p), contents=False):
+        pass
+    info.verified = True
+    damaged = rec.damaged
+    if not damaged and stored:
+        damaged = [Damage("bytes", 0, data_end, "the data section fails its CRC though every chunk "
+                          "passes its own: a byte outside the chunks (metadata, an index) is damaged")]
+    if damaged:
+        start = _run_start(info)
+        info.damaged = [d.as_dict(start) for d in damaged]
+        info.complete = False
+        info.problem = describe_damage(info.damaged)
+
+
+def _run_start(info: LogInfo) -> int | None:
+    run = info.metadata.get(ch.META_RUN) or {}
+    try:
+        return int(run["start_ns"])
+    except (KeyError, TypeError, ValueError):
+        return info.start_ns
 
 
 def _profile(f) -> str:
@@ -93,7 +201,12 @@ def _footer_problem(f, size: int) -> str | None:
         return "it ends before its first records are complete"
     f.seek(size - len(MAGIC) - FOOTER_RECORD)
     tail = f.read(FOOTER_RECORD + len(MAGIC))
-    if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
+    magic, footer = tail[-len(MAGIC):] == MAGIC, tail[0] == OP_FOOTER and tail[1:9] == bytes([20]) + bytes(7)
+    if magic and not footer:
+        return "its footer is damaged (the file ends with the MCAP magic, but not after a footer record)"
+    if footer and not magic:
+        return "its closing magic bytes are damaged"
+    if not magic:
         return "it has no footer: the writer did not close it (the run was killed or crashed)"
     return None
 

@@ -1,7 +1,9 @@
 """A fondue log read back into numpy arrays, for ``fondue log plot`` and ``fondue log view``.
 
 Reads records in file order (:func:`fondue_cli.logs.recover.iter_records`), so it works on
-complete and truncated logs alike. ROS 2 JointState / Temperature messages of one layout are
+complete, truncated and damaged logs alike: a chunk that fails its CRC is left out (the
+summary's schemas and channels, when it has an intact one, still decode the chunks after
+it), and a channel whose messages do not decode is left out rather than ending the read. ROS 2 JointState / Temperature messages of one layout are
 decoded in one vectorised step (:class:`~fondue_cli.logs.cdr.CdrTemplate` built from the
 first message, which ``mcap_ros2`` decodes); Foxglove protobuf messages are decoded with
 the schema stored in the file (``mcap_protobuf``).
@@ -45,7 +47,13 @@ class LogData:
     timing: tuple[np.ndarray, np.ndarray, tuple[str, ...]] | None  # t, (n, k) µs, names
     objects: list[dict]  # {name, kind, position, orientation [w,x,y,z], size (3,)}
     events: list[dict]
-    truncated: bool
+    truncated: bool  # truncated or damaged: some of it could not be read
+    damaged: list = field(default_factory=list)  # what could not (recover.Damage)
+
+    def drawable(self) -> bool:
+        """Whether anything can be drawn: a path, an error, a torque or a temperature."""
+        return bool(self.temperatures) or any(
+            len(a.t) or len(a.t_error) or len(a.t_pose) or len(a.t_target) or a.plan for a in self.arms.values())
 
 
 def load_log(path: str | Path, pose_every: int = 1) -> LogData:
@@ -54,7 +62,7 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     from mcap_protobuf.decoder import DecoderFactory
 
     from fondue_cli.logs.facts import decode_metadata
-    from fondue_cli.logs.info import check_file
+    from fondue_cli.logs.info import check_file, summary_index
     from fondue_cli.logs.recover import Recovery, iter_records
 
     p = check_file(path)
@@ -66,7 +74,7 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     run: dict = {}
     first_ns = None
     pose_topics = set()
-    for r in iter_records(p, rec, validate_crcs=False):
+    for r in iter_records(p, rec, index=summary_index(p)):
         if isinstance(r, Message):
             c = chans.get(r.channel_id)
             if c is None:
@@ -102,55 +110,74 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
 
     for cid, items in data.items():
         c = chans[cid]
-        schema = schemas.get(c.schema_id)
-        topic = c.topic
-        if schema is not None and schema.name == ch.JOINT_STATE:
-            d = _cdr_many(schema, [b for _, b in items])
-            t = (d["stamp_ns"] - start_ns) / 1e9
-            if topic.startswith("/arms/") and topic.endswith("/joint_states"):
-                a = arm_of(topic)
-                a.t, a.q, a.dq, a.tau, a.joint_names = t, d["position"], d["velocity"], d["effort"], d["names"]
-            elif topic.startswith("/arms/") and topic.endswith("/tracking_error"):
-                a = arm_of(topic)
-                a.t_error, a.error = t, d["position"].reshape(len(t), -1)
-            elif topic == ch.TIMING:
-                timing = (t, d["position"].reshape(len(t), -1), d["names"])
-        elif schema is not None and schema.name == ch.TEMPERATURE:
-            d = _cdr_many(schema, [b for _, b in items])
-            temps[topic.split("/")[2]] = ((d["stamp_ns"] - start_ns) / 1e9, d["temperature"])
-        elif schema is not None and c.message_encoding == "protobuf":
-            decode = factory.decoder_for(c.message_encoding, schema)
-            if decode is None:
-                continue
-            if schema.name == "foxglove.PoseInFrame" and topic.startswith("/arms/"):
-                t = np.array([(ns - start_ns) / 1e9 for ns, _ in items])
-                pts = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
-                                for m in (decode(b) for _, b in items)]).reshape(-1, 3)
-                a = arm_of(topic)
-                if topic.endswith("/pose"):
-                    a.t_pose, a.position = t, pts
-                else:
-                    a.t_target, a.target = t, pts
-            elif schema.name == "foxglove.PosesInFrame" and topic.endswith("/plan"):
-                for _, b in items:
-                    m = decode(b)
-                    arm_of(topic).plan.append(np.array([[q.position.x, q.position.y, q.position.z]
-                                                        for q in m.poses]).reshape(-1, 3))
-            elif schema.name == "foxglove.SceneUpdate":
-                for _, b in items:
-                    objects.extend(_objects(decode(b)))
-            elif schema.name == "foxglove.Log":
-                for ns, b in items:
-                    m = decode(b)
-                    kind, _, text = m.message.partition(": ")
-                    events.append({"t_s": (ns - start_ns) / 1e9, "level": ch.EVENT_LEVELS.get(int(m.level), "unknown"),
-                                   "kind": kind, "message": text or kind,
-                                   "step": m.name if m.name != "fondue" else None})
+        try:
+            timing_out: list = []
+            _decode_channel(c, schemas.get(c.schema_id), items, start_ns, factory, arm_of, temps, objects,
+                            events, timing_out)
+        except Exception as err:  # noqa: BLE001 - a channel whose messages do not decode is left out
+            rec.damaged.append(_undecodable(c.topic, err))
+            continue
+        if timing_out:
+            timing = timing_out[0]
     for a in arms.values():
         order = np.argsort(a.t_pose, kind="stable")
         a.t_pose, a.position = a.t_pose[order], a.position[order]
     events.sort(key=lambda e: e["t_s"])
-    return LogData(str(p), start_ns, arms, temps, timing, objects, events, rec.stopped is not None)
+    return LogData(str(p), start_ns, arms, temps, timing, objects, events,
+                   rec.stopped is not None or bool(rec.damaged), list(rec.damaged))
+
+
+def _undecodable(topic: str, err: Exception):
+    from fondue_cli.logs.recover import Damage
+
+    return Damage("record", 0, 0, f"the messages of {topic} do not decode: {type(err).__name__}: {err}")
+
+
+def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects, events, timing_out) -> None:
+    """Decode one channel's messages into the arms, temperatures, objects and events."""
+    topic = c.topic
+    if schema is not None and schema.name == ch.JOINT_STATE:
+        d = _cdr_many(schema, [b for _, b in items])
+        t = (d["stamp_ns"] - start_ns) / 1e9
+        if topic.startswith("/arms/") and topic.endswith("/joint_states"):
+            a = arm_of(topic)
+            a.t, a.q, a.dq, a.tau, a.joint_names = t, d["position"], d["velocity"], d["effort"], d["names"]
+        elif topic.startswith("/arms/") and topic.endswith("/tracking_error"):
+            a = arm_of(topic)
+            a.t_error, a.error = t, d["position"].reshape(len(t), -1)
+        elif topic == ch.TIMING:
+            timing_out.append((t, d["position"].reshape(len(t), -1), d["names"]))
+    elif schema is not None and schema.name == ch.TEMPERATURE:
+        d = _cdr_many(schema, [b for _, b in items])
+        temps[topic.split("/")[2]] = ((d["stamp_ns"] - start_ns) / 1e9, d["temperature"])
+    elif schema is not None and c.message_encoding == "protobuf":
+        decode = factory.decoder_for(c.message_encoding, schema)
+        if decode is None:
+            return
+        if schema.name == "foxglove.PoseInFrame" and topic.startswith("/arms/"):
+            t = np.array([(ns - start_ns) / 1e9 for ns, _ in items])
+            pts = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
+                            for m in (decode(b) for _, b in items)]).reshape(-1, 3)
+            a = arm_of(topic)
+            if topic.endswith("/pose"):
+                a.t_pose, a.position = t, pts
+            else:
+                a.t_target, a.target = t, pts
+        elif schema.name == "foxglove.PosesInFrame" and topic.endswith("/plan"):
+            for _, b in items:
+                m = decode(b)
+                arm_of(topic).plan.append(np.array([[q.position.x, q.position.y, q.position.z]
+                                                    for q in m.poses]).reshape(-1, 3))
+        elif schema.name == "foxglove.SceneUpdate":
+            for _, b in items:
+                objects.extend(_objects(decode(b)))
+        elif schema.name == "foxglove.Log":
+            for ns, b in items:
+                m = decode(b)
+                kind, _, text = m.message.partition(": ")
+                events.append({"t_s": (ns - start_ns) / 1e9, "level": ch.EVENT_LEVELS.get(int(m.level), "unknown"),
+                               "kind": kind, "message": text or kind,
+                               "step": m.name if m.name != "fondue" else None})
 
 
 def _cdr_many(schema, payloads: list[bytes]) -> dict:

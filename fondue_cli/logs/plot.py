@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs.load import ArmData, LogData
 from fondue_cli.output.atomic import atomic_path
 from fondue_cli.robot import panda
@@ -30,6 +31,11 @@ def plot_log(log: str | Path, out: str | Path) -> LogData:
     from fondue_cli.logs.load import load_log
 
     data = load_log(log, pose_every=10)
+    if not data.drawable():  # an empty figure is no answer
+        why = "; ".join(d.why for d in data.damaged[:3]) if data.damaged else "it has no paths, errors, " \
+            "torques or temperatures"
+        raise FondueError([Diagnostic(f"{log}: nothing in it can be drawn ({why})", None,
+                                      "fondue log inspect says what the log holds")], exit_code=1)
     plot_data(data, out)
     return data
 

@@ -26,9 +26,24 @@ def _size(n: int) -> str:
 
 def format_info(info: LogInfo) -> str:
     lines = []
-    state = "complete" if info.complete else "TRUNCATED"
+    state = "TRUNCATED" if info.truncated else "DAMAGED" if info.damaged else "complete"
     lines.append(f"{info.path}: {state} MCAP log ({_size(info.size_bytes)}, profile '{info.profile or '-'}', "
                  f"{info.messages} messages" + (f" in {info.chunks} chunks" if info.chunks is not None else "") + ")")
+    if info.damaged:
+        from fondue_cli.logs.recover import describe_damage
+
+        lines.append(f"  damaged: {describe_damage(info.damaged)}")
+        for d in info.damaged[:20]:
+            when = (f", t = {d['t_start_s']:.3f} .. {d['t_end_s']:.3f} s" if "t_start_s" in d else "")
+            count = f", {d['messages']} messages" if d.get("messages") is not None else ""
+            lines.append(f"    {d['what']} at byte {d['offset']} ({_size(d['length'])}{when}{count}): {d['why']}")
+        if len(info.damaged) > 20:
+            lines.append(f"    ... and {len(info.damaged) - 20} more")
+        if not info.truncated:
+            lines.append(f"  every other chunk is readable; keep it with: fondue log repair {info.path} "
+                         "-o FIXED.mcap")
+    elif info.complete and info.verified:
+        lines.append("  integrity: every byte of the data and the summary matches its CRC")
     if info.truncated:
         lines.append(f"  truncated: {info.problem}")
         r = info.recovered or {}

@@ -16,14 +16,17 @@ without a viewer (headless, CI). A truncated log is first repaired into a tempor
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.robot import panda
 
 TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every message on
@@ -58,10 +61,15 @@ def blueprint(arms: list[str], sensors: list[str]):
     )
 
 
-def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: bool = False) -> dict:
-    """Load ``log`` into a Rerun recording; write it to ``rrd`` or spawn the viewer.
+def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: bool = False,
+          viewer: str | None = None) -> dict:
+    """Load ``log`` into a Rerun recording; write it to ``rrd`` or send it to a viewer.
 
-    Returns what was added (arms, sensors, points per path) for the command to print.
+    ``viewer``: the gRPC address of a running viewer (:func:`fondue_cli.logs.viewer.start_viewer`);
+    ``spawn`` without one lets the SDK start it (on every interface: the command does not).
+    A truncated or damaged log is repaired into a temporary file first, so that Rerun's own
+    loader reads only whole, CRC-checked chunks. Returns what was added (arms, sensors,
+    points per path) for the command to print.
     """
     import rerun as rr
 
@@ -69,10 +77,10 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
     from fondue_cli.logs.load import load_log
 
     src = check_file(log)
-    info = read_info(src)
+    info = read_info(src, verify=True)
     tmpdir = None
     try:
-        if info.truncated:
+        if not info.intact:
             from fondue_cli.logs.repair import repair
 
             tmpdir = tempfile.mkdtemp(prefix="fondue-view-")
@@ -86,16 +94,25 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
         sensors = list(data.temperatures)
         bp = blueprint(arms, sensors)
         rec = rr.RecordingStream("fondue", recording_id=f"fondue-{src.stem}")
-        if rrd is not None:
-            rec.save(str(rrd), default_blueprint=bp)
-        elif spawn:
-            rec.spawn(default_blueprint=bp)
-        rec.log_file_from_path(str(src_for_rerun))
-        added = _extras(rec, data)
-        rec.flush(timeout_sec=120.0)
-        if rrd is not None:
-            rec.disconnect()
-        return {"arms": arms, "sensors": sensors, "truncated": info.truncated, **added}
+        with contextlib.ExitStack() as stack:
+            if rrd is not None:
+                tmp = stack.enter_context(atomic_path(rrd))
+                rec.save(str(tmp), default_blueprint=bp)
+            elif viewer is not None:
+                rec.connect_grpc(viewer, default_blueprint=bp)
+            elif spawn:
+                rec.spawn(default_blueprint=bp)
+            rec.log_file_from_path(str(src_for_rerun))
+            added = _extras(rec, data)
+            try:
+                rec.flush(timeout_sec=120.0 if rrd is not None else 20.0)
+            except Exception as err:  # noqa: BLE001 - rerun's timeout and connection errors
+                raise FondueError([Diagnostic(f"the recording did not reach the Rerun viewer: {err}",
+                                              hint="is the viewer still open? --rrd OUT.rrd writes a file "
+                                              "instead")], exit_code=1) from None
+            if rrd is not None:
+                rec.disconnect()
+        return {"arms": arms, "sensors": sensors, "truncated": not info.intact, **added}
     finally:
         if tmpdir is not None:
             import shutil

@@ -85,7 +85,6 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
     :class:`~fondue_cli.exceptions.HandshakeError`."""
     t0 = time.monotonic()
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    udp.bind(("", 0))
     tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     try:
         tcp.settimeout(timeout)
@@ -104,6 +103,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             raise HandshakeError("connect", f"cannot reach {address}:{P.COMMAND_PORT}: {e.strerror or e}; "
                                  "check the address and the network cable") from None
         tcp.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        udp.bind((tcp.getsockname()[0], 0))  # the interface that reaches the robot, not all of them
         t1 = time.monotonic()
         port = udp.getsockname()[1]
         tcp.sendall(P.header(P.Command.CONNECT, 0, P.CONNECT_REQUEST.size)
