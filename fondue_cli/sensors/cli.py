@@ -70,8 +70,19 @@ def read(port: str, as_json: bool, watch: bool, interval: float, timeout: float,
         probe.close()
 
 
+class _Celsius(click.FloatRange):
+    """A finite temperature in the PT1000's range: click's FloatRange lets NaN through
+    (every comparison with NaN is false, so NaN is never "out of range")."""
+
+    def convert(self, value, param, ctx):
+        v = super().convert(value, param, ctx)
+        if v != v:
+            self.fail(f"{value!r} is not a temperature (a number from -200 to 850 °C)", param, ctx)
+        return v
+
+
 @sensor.command("sim")
-@click.option("--temperature", type=click.FloatRange(-200.0, 850.0), default=20.0,
+@click.option("--temperature", type=_Celsius(-200.0, 850.0), default=20.0,
               show_default=True, help="Temperature of the simulated PT1000, °C.")
 @click.option("--fault", type=click.Choice(["open", "short"]),
               help="Start with an open (unplugged) or shorted probe.")

@@ -220,11 +220,23 @@ class Probe:
     # ---- one request -----------------------------------------------------------------
 
     def _transact(self, command: str) -> str:
-        """Send ``command`` until it is answered; returns the answer line."""
+        """Send ``command`` until it is answered; returns the answer line.
+
+        Retries are for a probe that answered before: a port that stays silent for the whole
+        ``boot_timeout`` after opening has no fondue firmware behind it (or none running), and
+        opening it again would only wait as long again (three times 3 s it was) — that
+        timeout is raised at once, saying it was the wait for the firmware after opening.
+        """
         error: ProbeError | None = None
         for _ in range(1 + self.retries):
             try:
                 self._ensure_open()
+            except PortGone as err:
+                self._drop()
+                error = err
+                time.sleep(0.05)
+                continue
+            try:
                 return self._exchange(command, self.timeout)
             except PortGone as err:
                 self._drop()
@@ -320,7 +332,7 @@ class Probe:
                     self._drop()
                     if isinstance(err, ProbeGarbled):
                         raise
-                    raise self._timeout("ID", self.boot_timeout) from None
+                    raise self._boot_timeout() from None
             except ProbeError:
                 self._drop()
                 raise
@@ -393,6 +405,14 @@ class Probe:
         return ProbeTimeout(
             f"no answer to {command} from the probe on {self.port} within {timeout:.1f} s",
             "is the Nano plugged in and running the fondue firmware (send ID at 115200 baud)?",
+            self.port)
+
+    def _boot_timeout(self) -> ProbeTimeout:
+        return ProbeTimeout(
+            f"no answer to ID from the probe on {self.port} within {self.boot_timeout:.1f} s of "
+            "opening the port (the fondue firmware answers about 2 s after the Nano restarts)",
+            "is this the Nano's port, and does it run the fondue firmware? `ls /dev/serial/by-id/` "
+            "lists the ports; `fondue sensor sim` starts a simulated probe",
             self.port)
 
     def _garbled(self, text: str) -> ProbeGarbled:

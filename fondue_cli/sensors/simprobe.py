@@ -176,6 +176,9 @@ class SimProbe:
                  boot_delay_ms: int = 50, probe_wires: int | None = None):
         if fault is not None and fault not in FAULTS:
             raise ValueError(f"fault must be one of {FAULTS}, not {fault!r}")
+        if not -200.0 <= float(temperature) <= 850.0:  # also NaN, which the harness's atof takes
+            raise SimError(f"the simulated PT1000's temperature must be within -200 .. 850 °C "
+                           f"(IEC 60751), not {temperature!r}")
         args = [str(build.harness), "--temperature", repr(float(temperature)),
                 "--rref", str(build.options.rref_ohm), "--r0", str(build.options.r0_ohm),
                 "--wires", str(probe_wires or build.options.wires),
