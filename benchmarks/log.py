@@ -6,8 +6,10 @@
 2. The cost per control step of logging: the PyBullet run of two-arms-meet with no log,
    with the writer process (what `fondue run --log` uses) and with the in-process writer;
    median over 3 runs of the tracked motion's wall time per control cycle.
-3. `fondue log inspect` on a ~1 GB log (target < 0.5 s, process start included): the log is
-   written by the real writer into a temporary directory, inspected 5 times (median), deleted.
+3. `fondue log inspect` on a ~1 GB log, process start included: with --quick (the summary
+   alone; target < 0.5 s) and as it runs by default (every byte of the data checked against
+   the data section's CRC); the log is written by the real writer into a temporary
+   directory, inspected 5 times each (median), deleted.
 """
 
 from __future__ import annotations
@@ -126,20 +128,24 @@ def inspect_big(tmp: Path, gb: float) -> None:
     w.close()
     size = path.stat().st_size
     print(f"  wrote {size / 1e9:.2f} GB ({r * 4.0:.0f} s of run) in {time.perf_counter() - t0:.0f} s")
-    fondue = shutil.which("fondue") or "fondue"
-    times = []
-    for _ in range(5):
-        t = time.perf_counter()
-        out = subprocess.run([fondue, "log", "inspect", str(path)], capture_output=True, text=True)
-        times.append(time.perf_counter() - t)
-        assert out.returncode == 0, out.stderr
-    print("\n".join("    " + line for line in out.stdout.splitlines()[:4]))
+    fondue = [sys.executable, "-m", "fondue_cli"]  # this checkout (run from the repository's root)
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import click, fondue_cli.cli"], check=True)
+    subprocess.run([sys.executable, "-c", "import click, fondue_cli.cli"], check=True, cwd=ROOT)
     start = time.perf_counter() - t
-    print(f"  fondue log inspect on {size / 1e9:.2f} GB: median {statistics.median(times) * 1e3:.0f} ms "
-          f"(min {min(times) * 1e3:.0f}, max {max(times) * 1e3:.0f}) including process start "
-          f"(python + fondue's CLI import alone: {start * 1e3:.0f} ms); target < 500 ms")
+    for flags, what, target in ((["--quick"], "--quick (the summary alone)", "; target < 500 ms"),
+                                ([], "(every byte checked against its CRC)", "")):
+        times = []
+        for _ in range(5):
+            t = time.perf_counter()
+            out = subprocess.run([*fondue, "log", "inspect", *flags, str(path)], capture_output=True,
+                                 text=True, cwd=ROOT)
+            times.append(time.perf_counter() - t)
+            assert out.returncode == 0, out.stderr
+        print(f"  fondue log inspect {what} on {size / 1e9:.2f} GB: median "
+              f"{statistics.median(times) * 1e3:.0f} ms (min {min(times) * 1e3:.0f}, max "
+              f"{max(times) * 1e3:.0f}) including process start (python + fondue's CLI import alone: "
+              f"{start * 1e3:.0f} ms){target}")
+    print("\n".join("    " + line for line in out.stdout.splitlines()[:4]))
     path.unlink()
 
 

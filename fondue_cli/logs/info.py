@@ -131,6 +131,7 @@ def summary_index(path: str | os.PathLike) -> Index | None:
         if summary_start == 0:
             return None
         try:
+            f.seek(0)
             summary = make_reader(f).get_summary()
         except Exception:  # noqa: BLE001 - a summary written without a CRC that does not parse
             return None

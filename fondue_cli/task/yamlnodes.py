@@ -184,8 +184,8 @@ def read_source(path: str | Path, what: str = "") -> str:
 
 
 _NON_PRINTABLE = yaml.reader.Reader.NON_PRINTABLE
-_CONTROL_NAMES = {0: "NUL", 7: "BEL", 8: "backspace", 0x1B: "ESC", 0x7F: "DEL", 0xFFFE: "U+FFFE",
-                  0xFFFF: "U+FFFF"}
+_CONTROL_NAMES = {0: "NUL", 7: "BEL", 8: "backspace", 0x1B: "ESC", 0x7F: "DEL", 0xFFFE: "a noncharacter",
+                  0xFFFF: "a noncharacter"}
 
 
 def _at(text: str, index: int, file: str) -> Mark:
