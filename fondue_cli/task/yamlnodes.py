@@ -35,7 +35,7 @@ from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
 
 MAX_BYTES = 256 << 10  # a task, recipe or scene file: 256 KiB (the largest example is 9 kB)
 MAX_DEPTH = 64  # lists and mappings inside each other (the examples need 6)
-MAX_VALUES = 200_000  # values after alias expansion (the FondueBot recipe has ~1 500)
+MAX_VALUES = 200_000  # values after alias expansion (the FondueBot recipe has 587)
 
 _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + "str": "text", _CORE + "int": "a whole number", _CORE + "float": "a number",

@@ -23,7 +23,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def show(o) -> None:
         if args.verbose or o.verdict in ("crash", "hang", "unclean") or o.slow:
-            print(f"{o.verdict:8} {o.seconds:6.2f} s  exit {o.code}  {o.label[:160]}"
+            print(f"{o.verdict:8} {o.seconds:6.2f} s  exit {o.code}  {o.slowest + ': ' if o.slowest else ''}"
+                  f"{o.label[:160]}"
                   + (f"\n         {o.problem}" if o.problem else ""), flush=True)
 
     tally = run(FULL if args.all else FAST, args.seed, on=show)

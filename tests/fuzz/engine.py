@@ -54,6 +54,7 @@ class Outcome:
     recovered: int | None = None  # logs: messages in the repaired log
     ideal: int | None = None
     orphans: int | None = None
+    slowest: str = ""  # logs: the slowest of the commands run on it
 
     @property
     def slow(self) -> bool:
@@ -235,7 +236,8 @@ def run_damaged_log(d: DamagedLog, work: Path, plot: bool = False, view: bool = 
         steps.append(("view", str(path), "--rrd", str(folder / "v.rrd")))
     for args in steps:
         code, out, err, escaped, seconds, hung = _timed("log", *args)
-        total = max(total, seconds)  # the contract is per command
+        if seconds > total:  # the contract is per command
+            total, o.slowest = seconds, f"log {args[0]}"
         if hung:
             o.verdict, o.problem, o.seconds = "hang", f"log {args[0]} still running after {GUARD_S:g} s", total
             return o
@@ -312,5 +314,7 @@ class Tally:
                 f"{rec} of the ideal {ideal} ({100.0 * rec / ideal if ideal else 100:.2f} %; {orph} orphans)")
         worst = max(self.outcomes, key=lambda o: o.seconds, default=None)
         if worst is not None:
-            lines.append(f"slowest: {worst.seconds:.2f} s ({worst.label[:100]}); {len(slow)} over {SLOW_S:g} s")
+            lines.append(f"slowest: {worst.seconds:.2f} s ({worst.slowest or 'the command'} of "
+                         f"{worst.label[:100]}); {len(slow)} over {SLOW_S:g} s"
+                         + (f": {', '.join(sorted({o.slowest or 'input' for o in slow}))}" if slow else ""))
         return "\n".join(lines)

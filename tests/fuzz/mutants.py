@@ -273,6 +273,8 @@ def mutants(source: str, data: bytes, n: int, seed: int, recipe: bool = False) -
                 b, what = ops[name](b, rng)
             except UnicodeDecodeError:  # an encoding mutation of a mutant that is not text any more
                 what = "(not text: left as it is)"
+            except (ValueError, IndexError):  # a second operator on a mutant with no line left for it
+                what = f"({name}: nothing left to mutate)"
             whats.append(what)
         out.append(Mutant(source, tuple(chosen), "; ".join(whats), b))
     return out
