@@ -296,12 +296,16 @@ class Tally:
     def table(self) -> str:
         files = self.of("file")
         logs = self.of("log")
-        slow = [o for o in self.outcomes if o.slow]
+        slow = [o for o in self.outcomes if o.slow and o.verdict != "hang"]
+
+        def over(group) -> int:
+            return sum(1 for o in group if o.slow and o.verdict != "hang")
+
         lines = [
             f"input mutants: {len(files)} tried, {self.count('file', 'clean')} clean errors with a location, "
             f"{self.count('file', 'valid')} valid plans, {self.count('file', 'crash')} crashes, "
-            f"{self.count('file', 'hang') + sum(1 for o in files if o.slow and o.verdict != 'hang')} hangs "
-            f"(> {SLOW_S:g} s), {self.count('file', 'unclean')} other contract failures",
+            f"{self.count('file', 'hang')} hangs (stopped at {GUARD_S:g} s), {over(files)} over {SLOW_S:g} s, "
+            f"{self.count('file', 'unclean')} other contract failures",
         ]
         if logs:
             rec = sum(o.recovered or 0 for o in logs)
@@ -309,8 +313,8 @@ class Tally:
             orph = sum(o.orphans or 0 for o in logs)
             lines.append(
                 f"damaged logs: {len(logs)} tried, {self.count('log', 'clean')} clean, {self.count('log', 'crash')} "
-                f"crashes, {self.count('log', 'hang') + sum(1 for o in logs if o.slow and o.verdict != 'hang')} "
-                f"hangs, {self.count('log', 'unclean')} other contract failures; messages recovered "
+                f"crashes, {self.count('log', 'hang')} hangs, {over(logs)} over {SLOW_S:g} s, "
+                f"{self.count('log', 'unclean')} other contract failures; messages recovered "
                 f"{rec} of the ideal {ideal} ({100.0 * rec / ideal if ideal else 100:.2f} %; {orph} orphans)")
         worst = max(self.outcomes, key=lambda o: o.seconds, default=None)
         if worst is not None:
