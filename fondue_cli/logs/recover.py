@@ -25,6 +25,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
@@ -112,7 +113,7 @@ def _parse(opcode: int, body: bytes):
     stream = ReadDataStream(io.BytesIO(body))
     if opcode == OP_MESSAGE:
         return Message.read(stream, len(body))
-    cls = {OP_HEADER: Header, OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata,
+    cls: Any = {OP_HEADER: Header, OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata,
            OP_ATTACHMENT: Attachment, OP_CHUNK: Chunk, OP_MESSAGE_INDEX: MessageIndex}[opcode]
     return cls.read(stream)
 

@@ -21,6 +21,7 @@ import ast
 import math
 import operator
 from dataclasses import dataclass
+from typing import cast
 
 from fondue_cli.errors import Mark
 from fondue_cli.exceptions import ExpressionError
@@ -37,7 +38,7 @@ def _num(v: float) -> str:
     return f"({v:g})" if v < 0 else f"{v:g}"
 
 
-def _arith(op: type, a: float, b: float, col: int) -> float:
+def _arith(op: type[ast.operator], a: float, b: float, col: int) -> float:
     """``a op b`` in floats; ExpressionError (at ``col``) when it has no finite real value."""
     sym = _BIN_SYMBOL[op]
     try:
@@ -119,7 +120,7 @@ def parse(text: str | float, want: str = "any") -> Expression:
 
 def _check_depth(tree: ast.expr) -> None:
     """Refuse trees deeper than MAX_DEPTH (walked without recursion)."""
-    stack = [(tree, 1)]
+    stack: list[tuple[ast.AST, int]] = [(tree, 1)]
     while stack:
         node, depth = stack.pop()
         if depth > MAX_DEPTH:
@@ -128,11 +129,11 @@ def _check_depth(tree: ast.expr) -> None:
         stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
 
 
-def _fold(node: ast.expr) -> float | None:
+def _fold(node: ast.AST) -> float | None:
     """Evaluate the parts made of numbers only (raises ExpressionError for what cannot be
     evaluated); returns the node's value when it is such a part."""
     if isinstance(node, ast.Constant):
-        return float(node.value)
+        return float(cast(float, node.value))  # a number: checked by _check
     if isinstance(node, ast.BinOp):
         a, b = _fold(node.left), _fold(node.right)
         if isinstance(node.op, ast.Div) and b == 0:  # whatever the left side will be
@@ -199,7 +200,7 @@ def _check(node: ast.expr, names: set[str]) -> bool:
 
 def _eval(node: ast.expr, env: dict[str, float]):
     if isinstance(node, ast.Constant):
-        return float(node.value)
+        return float(cast(float, node.value))
     name = _dotted(node)
     if name is not None:
         return env[name]

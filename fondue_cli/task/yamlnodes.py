@@ -43,7 +43,7 @@ _SCALAR_TAGS = {_CORE + "str": "text", _CORE + "int": "a whole number", _CORE + 
 _TIMESTAMP = _CORE + "timestamp"
 
 
-def _yaml12(loader: type) -> None:
+def _yaml12(loader: Any) -> None:
     """Resolve plain scalars as YAML 1.2 does: 1e-6 is a float, 2024-05-01 is text."""
     loader.yaml_implicit_resolvers = {
         first: [(tag, rx) for tag, rx in resolvers if tag != _TIMESTAMP]
