@@ -15,7 +15,8 @@ fails it is not believed, and the log is scanned instead. With ``verify`` (what 
 inspect`` does unless ``--quick``) the data section's CRC is checked too, one pass over the
 bytes without decompressing anything; only when it fails is every chunk decompressed and
 checked against its own CRC, to name the damaged ones with their time ranges and message
-counts (:class:`~fondue_cli.logs.recover.Damage`).
+counts (:class:`~fondue_cli.logs.recover.Damage`) — as for a file written without a data
+section CRC, whose chunks are each checked.
 
 This module imports no numpy: ``fondue log inspect`` starts in about a tenth of a second.
 """
