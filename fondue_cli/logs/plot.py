@@ -20,8 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs.load import ArmData, LogData
 from fondue_cli.logs.record import TRACK, RunRecord
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.robot import panda
 
 if TYPE_CHECKING:
@@ -35,6 +37,11 @@ def plot_log(log: str | Path, out: str | Path) -> LogData:
     from fondue_cli.logs.load import load_log
 
     data = load_log(log, pose_every=10)
+    if not data.drawable():  # an empty figure is no answer
+        why = "; ".join(d.why for d in data.damaged[:3]) if data.damaged else "it has no paths, errors, " \
+            "torques or temperatures"
+        raise FondueError([Diagnostic(f"{log}: nothing in it can be drawn ({why})", None,
+                                      "fondue log inspect says what the log holds")], exit_code=1)
     plot_data(data, out)
     return data
 
@@ -138,8 +145,11 @@ def plot_data(data: LogData, out: str | Path) -> None:
         elif e["level"] in ("error", "fatal"):
             for ax in (axe, axt, axc):
                 ax.axvline(e["t_s"], color="tab:red", lw=1.0)
-    fig.savefig(str(out), bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def _error_panel(ax, a: ArmData, name: str, color: str) -> None:

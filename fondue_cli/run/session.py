@@ -14,6 +14,7 @@ from typing import Callable
 
 from fondue_cli.errors import FondueError
 from fondue_cli.logs.run_sink import McapSink
+from fondue_cli.output.atomic import write_text
 from fondue_cli.task import model as tm
 from fondue_cli.task.load import load_task
 
@@ -85,8 +86,6 @@ def finish(done: FinishedRun, sink: McapSink | None, *, log_file: str | None = N
         plot_run(result.record, result.plan, plot_file)
     echo(format_summary(report))
     if report_file:
-        with open(report_file, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
+        write_text(report_file, json.dumps(report, indent=2) + "\n")
     if not result.ok:
         raise FondueError(f"run stopped: {result.reason}", exit_code=result.outcome.exit_code)
