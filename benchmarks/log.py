@@ -24,14 +24,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
+import fondue_cli  # noqa: F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
 
 TASK = ROOT / "tasks" / "two-arms-meet.yaml"
 
 
 def _setup():
-    from fondue_cli.run.synthetic import synthetic_run
     from fondue_cli.planning.plan import plan_task
+    from fondue_cli.run.synthetic import synthetic_run
     from fondue_cli.task.load import load_task
 
     task = load_task(TASK)

@@ -21,14 +21,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
+import fondue_cli  # noqa: F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
 
 # isort: split
-import numpy as np  # noqa: E402
+import numpy as np
 
-from fondue_cli.geometry import quaternion as quat  # noqa: E402
-from fondue_cli.planning.orientation import OrientationProblem, geodesic_deviation, plan_sqp  # noqa: E402
-from fondue_cli.planning.orientation_mpc import plan_mpc  # noqa: E402
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.planning.orientation import OrientationProblem, geodesic_deviation, plan_sqp
+from fondue_cli.planning.orientation_mpc import plan_mpc
 
 
 def timed(fn, p, repeat=5):

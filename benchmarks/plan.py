@@ -25,10 +25,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import fondue_cli  # noqa: E402, F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
-from fondue_cli.planning.plan import plan_task  # noqa: E402
-from fondue_cli.task.load import load_task_text  # noqa: E402
-from fondue_cli.task.recipe import is_recipe  # noqa: E402
+import fondue_cli  # noqa: F401  before numpy: one BLAS thread (fondue_cli/__init__.py)
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.task.load import load_task_text
+from fondue_cli.task.recipe import is_recipe
 
 
 def plan_once(knot_dt: float, form: str) -> dict:
@@ -69,7 +69,8 @@ def main() -> None:
                 continue
             ratio = ""
             if name == "condensed":
-                ratio = f"{(r['build'] + r['solve']) / (sp_['build'] + sp_['solve']):.0f}x / {r['solve'] / sp_['solve']:.0f}x"
+                ratio = (f"{(r['build'] + r['solve']) / (sp_['build'] + sp_['solve']):.0f}x / "
+                         f"{r['solve'] / sp_['solve']:.0f}x")
             print(f"{knot_dt * 1e3:>6g}ms {r['K']:>5} {name:>10} {r['vars']:>7} {r['rows']:>7} "
                   f"{r['build']:>9.4f} {r['solve']:>9.4f} {r['build'] + r['solve']:>9.4f}  "
                   f"{r['status']:<8} {ratio:>32}")

@@ -40,11 +40,11 @@ def _root_arg(argv: list[str]) -> str | None:
 CODE_ROOT = Path(_root_arg(sys.argv[1:]) or ROOT).resolve()
 sys.path.insert(0, str(CODE_ROOT))
 
-import fondue_cli  # noqa: E402, F401
+import fondue_cli  # noqa: F401
 
 # isort: split
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
+import numpy as np
+import yaml
 
 THESIS = {  # median position error in simulation (4.1.3, fig. 4.9); the thesis gives no max
     "ik": "— (orientation only: ~1e-4 rad mean, fig. 4.6)",

@@ -22,9 +22,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "sensor": ("fondue_cli.commands.sensor", "sensor", "Read the fondue's PT1000 thermometer, or simulate one."),
     "log": ("fondue_cli.commands.log", "log", "Inspect, repair, view and plot the MCAP logs of runs and plans."),
     "sweep": ("fondue_cli.commands.sweep", "sweep", "Run a recipe on perturbed scenes: its success rate."),
-    "run": ("fondue_cli.commands.run", "run", "Plan and track a task or run a recipe: simulated Pandas (PyBullet) or real ones (franka)."),
+    "run": ("fondue_cli.commands.run", "run",
+            "Plan and track a task or run a recipe: simulated Pandas (PyBullet) or real ones (franka)."),
     "fci-sim": ("fondue_cli.commands.fci_sim", "fci_sim", "Emulate Franka Pandas (FCI) for the real libfranka client."),
-    "check": ("fondue_cli.commands.check", "check", "Self-check of a robot connection: a report to attach to a bug report."),
+    "check": ("fondue_cli.commands.check", "check",
+              "Self-check of a robot connection: a report to attach to a bug report."),
 }
 
 

@@ -11,8 +11,8 @@ user did wrong ever ends in a traceback.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Iterable
 
 from fondue_cli.exceptions import FondueException
 

@@ -17,8 +17,9 @@ import threading
 import numpy as np
 import pytest
 
-from conftest import need_pylibfranka
 from fondue_cli.backends.fci import protocol as P
+
+from conftest import need_pylibfranka
 
 
 def test_struct_sizes_are_libfranka_0_21s():
@@ -122,7 +123,6 @@ def session():
     need_pylibfranka()
     from fondue_cli.backends.fci.bridge import World, default_layout
     from fondue_cli.backends.fci.server import FCIServer
-
     from fondue_cli.backends.fci.testing import free_loopback
 
     address = free_loopback(1)[0]
@@ -214,7 +214,7 @@ def test_the_urdf_has_what_libfranka_needs():
         assert j.find("limit") is not None
         pbvl = j.find("position_based_velocity_limits")
         assert pbvl is not None and float(pbvl.get("deceleration_limit")) > 0
-    assert "link8" in {l.get("name") for l in root.iter("link")}
+    assert "link8" in {link.get("name") for link in root.iter("link")}
     assert "finger" not in fci_urdf() and "package://" not in fci_urdf()
     load = end_effector_load()
     assert load.mass == pytest.approx(0.76)  # the hand (0.73 kg) and two fingers (15 g each)

@@ -2,8 +2,8 @@
 
 import pytest
 
-from fondue_cli.run.robots import parse_robots
 from fondue_cli.errors import FondueError
+from fondue_cli.run.robots import parse_robots
 from fondue_cli.task.load import load_task_text
 
 TASK = """fondue: 1

@@ -4,7 +4,6 @@ with the tracking accuracy of the PyBullet backend."""
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -18,11 +17,11 @@ pytestmark = pytest.mark.usefixtures("pylibfranka")
 
 
 def test_connect_and_read():
+    from fondue_cli.backends.base import RobotState
     from fondue_cli.backends.fci.testing import Emulator
     from fondue_cli.backends.franka import FrankaBackend
     from fondue_cli.robot import panda
     from fondue_cli.robot.model import PandaModel
-    from fondue_cli.backends.base import RobotState
 
     lines = []
     with Emulator(standard=True) as emu:  # fondue fci-sim's own address

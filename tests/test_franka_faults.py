@@ -106,8 +106,8 @@ def test_a_command_the_robot_never_answers(run_cli, tmp_path, monkeypatch):
 
 def _wall_run(on_cycle, tmp_path):
     from fondue_cli.backends.fci.testing import Emulator
-    from fondue_cli.run.robots import run_on_robots
     from fondue_cli.logs.run_sink import McapSink
+    from fondue_cli.run.robots import run_on_robots
     from fondue_cli.task.load import load_task
 
     task = load_task(REACH)

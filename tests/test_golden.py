@@ -15,8 +15,8 @@ import pytest
 
 from fondue_cli.output.planfile import plan_dict
 from fondue_cli.planning.plan import plan_task
-from fondue_cli.task.recipe import is_recipe
 from fondue_cli.task.load import load_task
+from fondue_cli.task.recipe import is_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p))

@@ -94,7 +94,7 @@ def test_python_reader_cannot_read_the_summary_but_recovers_chunks(killed):
 
     d, fed = killed
     with open(d / "run.partial.mcap", "rb") as f:
-        with pytest.raises(Exception):
+        with pytest.raises(Exception):  # noqa: B017 - whichever error: the summary is not there to read
             make_reader(f).get_summary()
     n = 0
     with open(d / "run.partial.mcap", "rb") as f:

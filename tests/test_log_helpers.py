@@ -77,8 +77,8 @@ _RUN = {}
 def two_arm_run():
     """(task, plan, synthetic run) of tasks/two-arms-meet.yaml, computed once per session."""
     if not _RUN:
-        from fondue_cli.run.synthetic import synthetic_run
         from fondue_cli.planning.plan import plan_task
+        from fondue_cli.run.synthetic import synthetic_run
         from fondue_cli.task.load import load_task
 
         task = load_task(ROOT / "tasks" / "two-arms-meet.yaml")

@@ -10,8 +10,7 @@ from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
 from fondue_cli.robot import panda
 
-from test_log_helpers import (node_read, python_read, rerun_check, rerun_convert, rerun_entities, two_arm_run,
-                         write_run)
+from test_log_helpers import node_read, python_read, rerun_check, rerun_convert, rerun_entities, two_arm_run, write_run
 
 ARMS = ("left", "right")
 PER_SAMPLE = [ch.joints_topic(a) for a in ARMS] + [ch.error_topic(a) for a in ARMS] + \

@@ -193,7 +193,8 @@ def test_the_rule_catches_speed_claims(code):
     "def test(world):\n    t0 = world.time\n    world.fast_forward(600.0)\n    assert world.time - t0 == 600.0\n",
     "def test(report):\n    assert report['duration_s'] > 180.0\n",
     "def test(report):\n    assert 'wall_s' in report\n",
-    "import time\ndef test():\n    end = time.monotonic() + 60\n    while busy() and time.monotonic() < end:\n        pass\n",
+    "import time\ndef test():\n    end = time.monotonic() + 60\n"
+    "    while busy() and time.monotonic() < end:\n        pass\n",
     "KEYS = {'wall_s', 'duration_s'}\ndef test(rep):\n    assert KEYS <= set(rep)\n",
 ])
 def test_the_rule_allows_what_is_not_a_speed_claim(code):

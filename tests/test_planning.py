@@ -9,8 +9,8 @@ import pytest
 
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.task import model as m
-from fondue_cli.task.recipe import is_recipe
 from fondue_cli.task.load import load_task, load_task_text
+from fondue_cli.task.recipe import is_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p))
@@ -100,7 +100,8 @@ def test_keep_out_ends_outside_the_sphere(plans):
     assert r.details["steps"] >= 1 and r.details["min_distance"] == pytest.approx(dist.min())
     # the straight route would have gone through the vase: the constraint did something
     free = plan_task(load_task_text((ROOT / "tasks" / "vase.yaml").read_text()
-                                    .replace("type: keep_out", "type: halfspace\n    normal: [0, 0, 1]\n    offset: -10\n    #")
+                                    .replace("type: keep_out",
+                                             "type: halfspace\n    normal: [0, 0, 1]\n    offset: -10\n    #")
                                     .replace("center: [0.0, 0.0, 0.0]", "").replace("radius: 0.15", "")
                                     .replace("relative_to: vase\n", ""), "free.yaml"))
     fs = free.arms["right"].samples

@@ -17,8 +17,8 @@ import sys
 import threading
 import time
 import tty
-from pathlib import Path
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import IO
 
 import pytest

@@ -54,7 +54,8 @@ def test_recipe_structure_is_typed():
 
 
 CASES = [
-    ("  - {move: {duration: 1.0, arms: {right: {goal: {position: [0.5, -0.3, 0.3]}}}}, wait: {until: 'pot_temperature > 1', timeout: 5}}\n",
+    ("  - {move: {duration: 1.0, arms: {right: {goal: {position: [0.5, -0.3, 0.3]}}}}, "
+     "wait: {until: 'pot_temperature > 1', timeout: 5}}\n",
      "6:5", "must have exactly one of move, task, gripper, wait, repeat, check, not move and wait"),
     ("  - wait: {until: 'pot_temprature >= 73', timeout: 60}\n",
      "6:19", "reads 'pot_temprature', which neither the parameters nor the scene define"),
@@ -82,7 +83,8 @@ def test_malformed_recipe_gets_its_message(recipe_dir, run_cli, steps, where, me
     res = run_cli("validate", str(f))
     assert res.code != 0
     assert "Traceback" not in res.err
-    lines = [ln for ln in res.err.splitlines() if ln.startswith(f"{f}:{where}") or (where.endswith(":") and ln.startswith(f"{f}:{where}"))]
+    lines = [ln for ln in res.err.splitlines()
+             if ln.startswith(f"{f}:{where}") or (where.endswith(":") and ln.startswith(f"{f}:{where}"))]
     assert any(message in ln for ln in res.err.splitlines()), res.err
     assert lines, f"no error at {where}:\n{res.err}"
 

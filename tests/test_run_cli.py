@@ -37,7 +37,8 @@ def test_run_prints_the_figures_and_writes_the_report(run_cli, tmp_path):
 
 def test_a_stopped_run_exits_4_with_the_reason(run_cli, tmp_path):
     text = (TASKS / "reach.yaml").read_text().replace(
-        "tracking:", "objects:\n  wall: {position: [0.45, 0.12, 0.35], shape: {box: {size: [0.05, 0.3, 0.3]}}}\ntracking:")
+        "tracking:",
+        "objects:\n  wall: {position: [0.45, 0.12, 0.35], shape: {box: {size: [0.05, 0.3, 0.3]}}}\ntracking:")
     task = tmp_path / "blocked.yaml"
     task.write_text(text)
     report_file = tmp_path / "run.json"

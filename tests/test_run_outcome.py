@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import TASKS
 from fondue_cli.backends.base import BackendFault, Stop
 from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.logs.record import APPROACH, HOLD, SETTLE, TRACK
@@ -16,6 +15,8 @@ from fondue_cli.robot import panda
 from fondue_cli.run.loop import Run, run_task
 from fondue_cli.run.report import build_report
 from fondue_cli.task.load import load_task, load_task_text
+
+from conftest import TASKS
 
 
 class EventSink:

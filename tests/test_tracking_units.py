@@ -13,6 +13,7 @@ from fondue_cli.geometry import sphere
 from fondue_cli.lqt.riccati import riccati_gains
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PANDA_LIMITS, PandaModel
+from fondue_cli.task.load import load_task_text
 from fondue_cli.tracking import orientation as ori
 from fondue_cli.tracking import safety
 from fondue_cli.tracking.lqr import axis_system, preview_weights, stationary_gain
@@ -20,7 +21,6 @@ from fondue_cli.tracking.mpc import HorizonGains
 from fondue_cli.tracking.osc import OSCTracker
 from fondue_cli.tracking.priority import Resolver, hierarchical
 from fondue_cli.tracking.reference import Reference
-from fondue_cli.task.load import load_task_text
 
 
 @pytest.fixture(scope="module")
@@ -277,7 +277,8 @@ def test_velocity_resolution_moves_the_nullspace_towards_the_posture(model):
 
 
 def test_the_integral_key_is_read_and_checked():
-    base = "fondue: 1\nname: t\nduration: 1.0\narms:\n  right:\n    start: home\n    goal: {position: [0.45, 0.1, 0.4]}\n"
+    base = ("fondue: 1\nname: t\nduration: 1.0\narms:\n"
+            "  right:\n    start: home\n    goal: {position: [0.45, 0.1, 0.4]}\n")
     assert load_task_text(base, "t.yaml").tracking.integral == 25.0
     assert load_task_text(base + "tracking: {integral: 0}\n", "t.yaml").tracking.integral == 0.0
     with pytest.raises(FondueError) as err:
@@ -289,7 +290,7 @@ def test_guard_saturates_then_stops_and_catches_nan():
     g = safety.Guard(PANDA_LIMITS, TORQUE, 1e-3, 0.01, 0.1, saturation_time=0.005)
     st = RobotState(q=np.array(panda.READY_Q))
     cmd = Command(TORQUE)
-    for i in range(4):
+    for _ in range(4):
         cmd.tau[:] = 100.0
         assert g.check(st, cmd) == safety.OK
         assert np.all(np.abs(cmd.tau) <= panda.TAU_MAX)

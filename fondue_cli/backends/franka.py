@@ -289,7 +289,7 @@ class FrankaBackend:
         self._wd.arm(a.slot, timeout)
         try:
             return fn(*args)
-        except Exception as e:  # noqa: BLE001 - pylibfranka's exceptions, turned into messages
+        except Exception as e:  # pylibfranka's exceptions, turned into messages
             raise self._fault(a, e, what, timeout) from None
         finally:
             self._wd.disarm(a.slot)
@@ -391,7 +391,7 @@ class FrankaBackend:
         wd.arm(a.slot, TIMEOUT_CYCLE)
         try:
             st, period = a.ctrl.readOnce()
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise self._fault(a, e, "waiting for the next state", TIMEOUT_CYCLE) from None
         finally:
             wd.disarm(a.slot)
@@ -423,7 +423,7 @@ class FrankaBackend:
         wd.arm(a.slot, TIMEOUT_CYCLE)
         try:
             a.ctrl.writeOnce(a.command)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise self._fault(a, e, "sending a command", TIMEOUT_CYCLE) from None
         finally:
             wd.disarm(a.slot)
@@ -586,7 +586,7 @@ class FrankaBackend:
             try:
                 a.ctrl = None  # an unfinished motion is cancelled here (StopMove)
                 a.robot = None
-            except Exception:  # noqa: BLE001 - nothing more to do with a dead connection
+            except Exception:  # nothing more to do with a dead connection
                 pass
             finally:
                 self._wd.disarm(a.slot)
@@ -596,7 +596,7 @@ class FrankaBackend:
         try:
             if not self._closed:
                 self.close()
-        except Exception:  # noqa: BLE001
+        except Exception:
             pass
 
     # ------------------------------------------------------------------ helpers
@@ -684,7 +684,7 @@ class FrankaBackend:
         try:
             st = a.robot.read_once()
             return _reflex_errors(str(st.last_motion_errors))
-        except Exception:  # noqa: BLE001 - only a better message was at stake
+        except Exception:  # only a better message was at stake
             return []
         finally:
             self._wd.disarm(a.slot)

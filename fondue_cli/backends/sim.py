@@ -318,7 +318,7 @@ class SimBackend:
                                       physicsClientId=self.cid)
         self._pushes = keep
 
-    def __enter__(self) -> "SimBackend":
+    def __enter__(self) -> SimBackend:
         return self
 
     def __exit__(self, *exc) -> None:

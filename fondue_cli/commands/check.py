@@ -72,8 +72,8 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
 
 def _robot_section(name: str, address: str, realtime: str, recover: bool, motion: bool,
                    ) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    from fondue_cli.backends.fci.client import probe
     from fondue_cli.backends.fci import protocol as P
+    from fondue_cli.backends.fci.client import probe
     from fondue_cli.robot import panda
 
     out: dict[str, Any] = {"name": name, "address": address}
@@ -221,7 +221,8 @@ def _markdown(report: dict[str, Any]) -> str:
         lines += ["", f"## {r['name']} ({r['address']})", ""]
         st = r.get("state") or {}
         if st:
-            lines.append(f"- robot mode: {st.get('robot_mode')}; errors: {', '.join(st.get('errors') or []) or 'none'}; "
+            lines.append(f"- robot mode: {st.get('robot_mode')}; "
+                         f"errors: {', '.join(st.get('errors') or []) or 'none'}; "
                          f"last motion errors: {', '.join(st.get('last_motion_errors') or []) or 'none'}")
             lines.append(f"- q (rad): {', '.join(f'{x:.4f}' for x in st.get('q', []))}")
             lines.append(f"- margins to the joint limits (rad): "

@@ -53,7 +53,7 @@ def fci_sim(arms: int | None, clock: str, task_file: str | None, addresses: tupl
     """
     from fondue_cli.backends.fci import protocol as P
     from fondue_cli.backends.fci.bridge import World, default_layout
-    from fondue_cli.backends.fci.server import FCIServer, Fault, is_loopback
+    from fondue_cli.backends.fci.server import Fault, FCIServer, is_loopback
     from fondue_cli.backends.sim import ArmSpec
 
     parsed = [Fault.parse(f) for f in faults]

@@ -9,7 +9,8 @@ from fondue_cli.errors import Diagnostic, FondueError
 
 @click.command("plan")
 @click.argument("task_file", metavar="TASK", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the plan file (JSON), or an MCAP log of the plan if it ends in .mcap.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Write the plan file (JSON), or an MCAP log of the plan if it ends in .mcap.")
 @click.option("--knots", is_flag=True, help="Write the plan at knot resolution instead of every dt.")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), help="Draw the plan into a PNG.")
 @click.option("--qp-form", type=click.Choice(["sparse", "condensed"]), default="sparse",

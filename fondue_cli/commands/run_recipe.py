@@ -57,7 +57,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             try:
                 restore(world, json.loads(Path(resume).read_text()))
             except (OSError, ValueError, KeyError) as err:
-                raise FondueError(f"--resume {resume}: cannot read the saved state ({err})", exit_code=2)
+                raise FondueError(f"--resume {resume}: cannot read the saved state ({err})", exit_code=2) from None
         log = None
         if log_file:
             task = _placeholder_task(recipe)

@@ -3,8 +3,8 @@
 :class:`BackgroundLogWriter` has the methods of :class:`~fondue_cli.logs.writer.RunLogWriter`;
 each call is put on an in-memory queue (O(1), no pickling in the caller's thread) and a
 feeder thread sends it, pickled, through a pipe to a writer process
-(``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd compression thus happen on another
-core and never hold the control loop's GIL.
+(``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd
+compression thus happen on another core and never hold the control loop's GIL.
 
 * The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
 * If the run's process dies without closing the log (SIGKILL, a crash), the writer
@@ -145,7 +145,7 @@ class BackgroundLogWriter:
             raise FondueError(f"the log {self.path} could not be written: {why}", exit_code=1)
         return Path(result[1])
 
-    def __enter__(self) -> "BackgroundLogWriter":
+    def __enter__(self) -> BackgroundLogWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -43,7 +43,7 @@ class ArmSamples:
     control_us: np.ndarray | None = None
     tracking: np.ndarray | None = None
 
-    def checked(self, n: int, arm: str) -> "ArmSamples":
+    def checked(self, n: int, arm: str) -> ArmSamples:
         """Shapes checked against n samples; errors filled in if missing."""
         shapes = {"q": 7, "dq": 7, "tau": 7, "position": 3, "orientation": 4,
                   "target_position": 3, "target_orientation": 4}
@@ -80,7 +80,7 @@ class SampleChunk:
     def __len__(self) -> int:
         return int(np.shape(self.t)[0])
 
-    def checked(self) -> "SampleChunk":
+    def checked(self) -> SampleChunk:
         n = len(self)
         if np.ndim(self.t) != 1:
             raise ValueError(f"t must be 1-D, got shape {np.shape(self.t)}")

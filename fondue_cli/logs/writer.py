@@ -163,9 +163,10 @@ class RunLogWriter:
         self._mcap.write_metadata(ch.META_RUN, meta.record(run))
         self._mcap.write_metadata(ch.META_TASK, {"file": str(task.file), "text": task.text or ""})
         if plan is not None:
+            import json
+
             from fondue_cli.output.planfile import plan_dict
             from fondue_cli.output.summary import plan_summary
-            import json
 
             self._mcap.write_metadata(ch.META_PLAN, {"summary": plan_summary(plan),
                                                      "satisfied": json.dumps(bool(plan.satisfied))})
@@ -209,7 +210,7 @@ class RunLogWriter:
 
     def write_samples(self, chunk: SampleChunk) -> None:
         """Log n control samples of every arm (see :class:`SampleChunk` for units/frames)."""
-        from foxglove.messages import FrameTransform, FrameTransforms, PoseInFrame, Pose, Quaternion, Vector3
+        from foxglove.messages import FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion, Vector3
 
         c = chunk.checked()
         n = len(c)
@@ -424,7 +425,7 @@ class RunLogWriter:
             return self.path
         return self.partial
 
-    def __enter__(self) -> "RunLogWriter":
+    def __enter__(self) -> RunLogWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -486,8 +487,15 @@ _GREY = dict(r=0.6, g=0.6, b=0.65, a=0.6)
 
 def _object_entity(obj, ts):
     """A scene object as a Foxglove SceneEntity (frame ``world``); no shape: a 2 cm marker."""
-    from foxglove.messages import (Color, CubePrimitive, CylinderPrimitive, KeyValuePair, SceneEntity,
-                                   SpherePrimitive, Vector3)
+    from foxglove.messages import (
+        Color,
+        CubePrimitive,
+        CylinderPrimitive,
+        KeyValuePair,
+        SceneEntity,
+        SpherePrimitive,
+        Vector3,
+    )
 
     shape = obj.shape or {}
     kind = shape.get("type")

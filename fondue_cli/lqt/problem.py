@@ -71,11 +71,11 @@ class Rows:
         return self.C.shape[0]
 
     @staticmethod
-    def empty(n: int) -> "Rows":
+    def empty(n: int) -> Rows:
         return Rows(sp.csr_matrix((0, n)), np.zeros(0))
 
     @staticmethod
-    def stack(blocks: list["Rows"], n: int) -> "Rows":
+    def stack(blocks: list[Rows], n: int) -> Rows:
         blocks = [b for b in blocks if b.m]
         if not blocks:
             return Rows.empty(n)

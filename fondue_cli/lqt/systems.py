@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 @dataclass(frozen=True)
 class Integrator:
     """An integrator chain of ``order`` 1 or 2 on ``dim`` axes with time step ``h`` (s)."""

@@ -262,7 +262,7 @@ def _orthonormal_complement(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, e2
 
 
-def separation_rows(comp: "Compiler", c: m.Separation, pa: np.ndarray, pb: np.ndarray) -> Block:
+def separation_rows(comp: Compiler, c: m.Separation, pa: np.ndarray, pb: np.ndarray) -> Block:
     """Tangent half-spaces n_s . (p_a,s - p_b,s) >= distance at every sample of the window.
 
     n_s is the unit vector from b's tool to a's at the current plan's samples (pa, pb:

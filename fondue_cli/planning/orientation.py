@@ -92,7 +92,7 @@ def plan_sqp(p: OrientationProblem, q_init: np.ndarray | None = None) -> ArmOrie
     t0 = time.perf_counter()
     q = initial_guess(p) if q_init is None else np.array(q_init, float)
     system = LinearisedSystem(p)
-    for step in range(1, MAX_STEPS + 1):
+    for step in range(1, MAX_STEPS + 1):  # noqa: B007 - the steps taken are returned
         d, w, a = system.solve(q)
         q = quat.multiply(quat.from_rotvec(d), q)
         q /= np.linalg.norm(q, axis=1, keepdims=True)

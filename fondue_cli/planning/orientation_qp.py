@@ -233,7 +233,7 @@ class LinearisedSystem:
         for k, target in self.targets:
             b[row : row + 3] = quat.to_rotvec(quat.multiply(target, quat.conjugate(q[k])))
             row += 3
-        for k, w in self.rates:
+        for _k, w in self.rates:
             b[row : row + 3] = w
             row += 3
         rhs = np.concatenate([np.zeros(L.n), b])[self.perm]

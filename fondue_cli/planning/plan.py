@@ -82,7 +82,7 @@ class Plan:
     solver: SolverReport
     cost: float  # control_weight * sum ||u_k||^2 over arms
     seconds: float  # wall time of plan_task
-    orientation: dict[str, "ori.ArmOrientation"] = None  # per arm, with steps and seconds
+    orientation: dict[str, ori.ArmOrientation] = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
 
@@ -160,7 +160,7 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
                 orientations, orientation, o_cost)
 
 
-def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"]) -> dict[str, np.ndarray]:
+def _hand_rotations(task: m.Task, orientations: dict[str, ori.ArmOrientation]) -> dict[str, np.ndarray]:
     """R_s (N, 3, 3) at the control samples of the arms that a keep_out on a hand point
     needs (the orientation is planned first: it does not depend on the position)."""
     need = {c.arm for c in task.constraints if isinstance(c, m.KeepOut) and c.on_hand}
@@ -171,7 +171,7 @@ def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"])
 
 
 def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
-             orientations: dict[str, "ori.ArmOrientation"],
+             orientations: dict[str, ori.ArmOrientation],
              rotations: dict[str, np.ndarray] | None = None) -> list[ItemReport]:
     by_key: dict[tuple, ItemReport] = {}
     for g in groups:
@@ -206,7 +206,7 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
 ORIENTATION_TOLERANCE = 1e-6  # rad: an orientation target holds within this
 
 
-def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> dict:
+def _boundary_orientation(task: m.Task, key: tuple, o: ori.ArmOrientation) -> dict:
     """Orientation errors (rad) of a start or goal, folded into its residual."""
     kind, name = key
     arm = task.arms[name]

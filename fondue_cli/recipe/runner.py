@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -100,7 +100,7 @@ class RecipeRunner:
         return out
 
     def _note_temperature(self) -> None:
-        for sname, pot in self.world.state.pots.items():
+        for _sname, pot in self.world.state.pots.items():
             self.result.temperatures.append((self.world.time, pot.temperature))
             break
 

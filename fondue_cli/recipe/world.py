@@ -28,8 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fondue_cli.backends.base import Contact
-from fondue_cli.backends.sim import ARM_JOINTS, FINGER_JOINTS, TCP_LINK, ArmSpec, SimBackend
-from fondue_cli.backends.sim import pb  # PyBullet, imported without its banner (fondue_cli.backends)
+from fondue_cli.backends.sim import (
+    ARM_JOINTS,
+    FINGER_JOINTS,
+    TCP_LINK,
+    ArmSpec,
+    SimBackend,
+    pb,  # PyBullet, imported without its banner (fondue_cli.backends)
+)
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
 from fondue_cli.sensors.thermal import PotThermalModel

@@ -12,9 +12,9 @@
 from .model import (
     DEFAULT_DAMPING,
     DEFAULT_FINGER_POSITION,
+    PANDA_LIMITS,
     Damping,
     JointLimits,
-    PANDA_LIMITS,
     PandaModel,
     nullspace,
     torque_nullspace,

@@ -142,7 +142,7 @@ def _rpy(R: np.ndarray) -> np.ndarray:
     )
 
 
-def _principal_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _principal_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: E741 - the inertia I
     """``I = V diag(e) Vᵀ`` with V a rotation close to identity (numpy ``eigh``, exact)."""
     e, V = np.linalg.eigh(I)
     order = np.argmax(np.abs(V), axis=1)  # the principal axis closest to each link axis

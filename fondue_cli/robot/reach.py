@@ -10,8 +10,9 @@ base placement is applied, and positions and rotations are in the world frame):
 2. damped least-squares inverse kinematics (thesis 2.1.2, inverse kinematics) from
    deterministic seeds tried in turn (READY_Q first, up to 48, see :func:`ik_seeds`), with
    the joints clamped to their limits at every step (a joint at a limit that the step
-   pushes outwards is frozen for that step). The error is ``e = [p* − p; ω]`` with ω the rotation vector ``log(R* Rᵀ)`` (world
-   axes), i.e. the log map of the pose error on SO(3) × R³, and the step is
+   pushes outwards is frozen for that step). The error is ``e = [p* − p; ω]`` with ω the
+   rotation vector ``log(R* Rᵀ)`` (world axes), i.e. the log map of the pose error on
+   SO(3) × R³, and the step is
    ``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e`` with ``λ² = λ₀² + |e|²/100`` (a Levenberg–Marquardt-like
    damping that vanishes as the error does). Position-only targets use the 3 linear rows.
 
@@ -38,7 +39,7 @@ POSITION_TOLERANCE = 1e-4  # m
 ROTATION_TOLERANCE = 1e-3  # rad
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_radius_cache: "weakref.WeakKeyDictionary[PandaModel, float]" = weakref.WeakKeyDictionary()
+_radius_cache: weakref.WeakKeyDictionary[PandaModel, float] = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ class Outcome:
         return None if self.stop is Stop.OK else self.stop.value
 
     @classmethod
-    def of_fault(cls, fault: BackendFault, stopped: bool | None = None) -> "Outcome":
+    def of_fault(cls, fault: BackendFault, stopped: bool | None = None) -> Outcome:
         """The outcome of a run that ``fault`` ended (``stopped``: default the fault's)."""
         return cls(fault.stop, fault.message, fault.arm, fault.t,
                    fault.stopped if stopped is None else stopped, fault.exit_code, fault)

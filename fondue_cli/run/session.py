@@ -10,7 +10,7 @@ code: 4 for a stopped run, a fault's own (130 for Ctrl-C on the robots).
 from __future__ import annotations
 
 import json
-from typing import Callable
+from collections.abc import Callable
 
 from fondue_cli.errors import FondueError
 from fondue_cli.logs.run_sink import McapSink

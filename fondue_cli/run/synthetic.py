@@ -58,7 +58,7 @@ def synthetic_run(plan) -> SyntheticRun:
         q, _, _ = start_configuration(model, s.position[0], R_ref[0], np.array(panda.READY_Q))
         Q = np.zeros((n, 7))
         P = np.zeros((n, 3))
-        O = np.zeros((n, 4))
+        O = np.zeros((n, 4))  # noqa: E741 - orientations, beside Q and P
         for k in range(n):
             p, R = model.tool_pose(q)
             Q[k], P[k], O[k] = q, p, quat.from_matrix(R)
@@ -73,7 +73,7 @@ def synthetic_run(plan) -> SyntheticRun:
         for k in range(0, n):
             model.update(Q[k], dQ[k])
             tau[k] = model.mass_matrix() @ ddQ[k] + model.nonlinear_effects()
-        O = quat.make_continuous(O)
+        O = quat.make_continuous(O)  # noqa: E741
         pe = np.linalg.norm(s.position - P, axis=1)
         oe = np.asarray(quat.angle_between(s.orientation, O))
         control_us = 40.0 + 5.0 * rng.standard_normal(n).clip(-3, 3)

@@ -44,9 +44,9 @@ def load_task(path: str | Path, check_reach: bool = True) -> m.Task:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise FondueError([Diagnostic(f"no such file: {file}", None, "check the path")])
+        raise FondueError([Diagnostic(f"no such file: {file}", None, "check the path")]) from None
     except (OSError, UnicodeDecodeError) as err:
-        raise FondueError([Diagnostic(f"cannot read {file}: {err}", None, None)])
+        raise FondueError([Diagnostic(f"cannot read {file}: {err}", None, None)]) from None
     return load_task_text(text, file, check_reach=check_reach)
 
 

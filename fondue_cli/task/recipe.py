@@ -129,9 +129,9 @@ def load_recipe(path: str | Path, check_reach: bool = True) -> Recipe:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise FondueError([Diagnostic(f"no such file: {path}", None, "check the path")])
+        raise FondueError([Diagnostic(f"no such file: {path}", None, "check the path")]) from None
     except (OSError, UnicodeDecodeError) as err:
-        raise FondueError([Diagnostic(f"cannot read {path}: {err}", None, None)])
+        raise FondueError([Diagnostic(f"cannot read {path}: {err}", None, None)]) from None
     diags = Diagnostics(str(path))
     recipe = _RecipeBuilder(Reader(diags), str(path), text).build(parse_yaml(text, str(path)), check_reach)
     diags.raise_if_any()
@@ -156,7 +156,8 @@ class _RecipeBuilder:
             return None
         v = top.get("fondue").value if isinstance(top.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION or isinstance(v, bool):
-            r.error(f"unsupported format version {v!r}", top.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", top.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
         name = r.string(top.get("recipe"), "recipe")
         params = self._parameters(top.get("parameters"))
         self.scene = self._scene(top.get("scene"))

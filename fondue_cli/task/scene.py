@@ -112,7 +112,7 @@ def load_scene(path: str | Path) -> Scene:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise FondueError([Diagnostic(f"cannot read the scene {path}: {err.strerror or err}", None,
-                                      "check the path (relative paths are from the recipe's folder)")])
+                                      "check the path (relative paths are from the recipe's folder)")]) from None
     diags = Diagnostics(str(path))
     scene = read_scene(parse_yaml(text, str(path)), str(path), Reader(diags))
     diags.raise_if_any()
@@ -128,7 +128,8 @@ def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Sc
     if "fondue" in sm:
         v = sm.get("fondue").value if isinstance(sm.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION:
-            r.error(f"unsupported format version {v!r}", sm.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", sm.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
     name = r.string(sm.get("scene"), "scene") if "scene" in sm else Path(file).stem
     table = _table(r, sm.get("table")) if "table" in sm else None
     bases = _bases(r, sm.get("arms"))

@@ -10,12 +10,13 @@ number, not the string PyYAML 1.1 makes of it).
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 
-from fondue_cli.errors import Diagnostics, FondueError, Diagnostic, Mark
+from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
 
 
 class _Loader(yaml.SafeLoader):
@@ -145,9 +146,9 @@ def parse_yaml(text: str, file: str) -> YNode:
         problem = err.problem or str(err)
         context = f" ({err.context})" if err.context else ""
         raise FondueError([Diagnostic(f"this is not valid YAML: {problem}{context}", mark,
-                                      "check indentation, colons and brackets near this place")])
+                                      "check indentation, colons and brackets near this place")]) from None
     except yaml.YAMLError as err:
-        raise FondueError([Diagnostic(f"this is not valid YAML: {err}", None, None, file)])
+        raise FondueError([Diagnostic(f"this is not valid YAML: {err}", None, None, file)]) from None
     finally:
         loader.dispose()
     if node is None:

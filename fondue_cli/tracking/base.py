@@ -4,8 +4,9 @@ A tracker follows one arm's :class:`~.reference.Reference` from the time given t
 :meth:`TaskTracker.start`; :meth:`TaskTracker.step` reads a
 :class:`~fondue_cli.backends.base.RobotState` and returns the tracker's own preallocated
 :class:`~fondue_cli.backends.base.Command`. ``step`` does no I/O, formats nothing and
-allocates (almost) nothing: the same object runs on the simulator and on the real robot. After each step, ``k`` (sample of the reference), ``position_error`` (m)
-and ``orientation_error`` (rad, the angle of R_plan Rᵀ) describe the cycle, and
+allocates (almost) nothing: the same object runs on the simulator and on the real robot.
+After each step, ``k`` (sample of the reference), ``position_error`` (m) and
+``orientation_error`` (rad, the angle of R_plan Rᵀ) describe the cycle, and
 ``model.pose()`` is the tool pose used.
 
 Per cycle, with ``e = [p_plan − p; φ]``, ``φ = log(R_plan Rᵀ)`` (world axes: the rotation

@@ -33,7 +33,6 @@ import numpy as np
 from .lqr import AxisSystem, preview_weights
 from .reference import Reference
 
-
 # ------------------------------------------------------------------ vectorised S³ helpers
 
 

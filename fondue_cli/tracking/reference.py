@@ -108,14 +108,14 @@ class Reference:
             arr.flags.writeable = False
 
     @classmethod
-    def from_trajectory(cls, traj, disc: Discretization, pad: int = 64) -> "Reference":
+    def from_trajectory(cls, traj, disc: Discretization, pad: int = 64) -> Reference:
         """From a :class:`fondue_cli.planning.plan.Trajectory` (the plan's ``samples``)."""
         return cls(traj.t, traj.position, traj.velocity, traj.acceleration, traj.orientation,
                    traj.angular_velocity, traj.angular_acceleration, disc, pad)
 
     @classmethod
     def hold(cls, position: np.ndarray, orientation: np.ndarray, disc: Discretization,
-             samples: int = 2, pad: int = 64) -> "Reference":
+             samples: int = 2, pad: int = 64) -> Reference:
         """A reference that holds one pose still (settling, or a pause)."""
         p = np.repeat(np.asarray(position, float)[None], samples, axis=0)
         q = np.repeat(np.asarray(orientation, float)[None], samples, axis=0)

@@ -120,7 +120,8 @@ class Guard:
             return self.note(NAN, -1, math.nan, 0.0)
         if (q < self.q_lo).any() or (q > self.q_hi).any():
             j = int(np.argmax(np.maximum(self.q_lo - q, q - self.q_hi)))
-            return self.note(POSITION_LIMIT, j, float(q[j]), float(self.q_lo[j] if q[j] < self.q_lo[j] else self.q_hi[j]))
+            return self.note(POSITION_LIMIT, j, float(q[j]),
+                             float(self.q_lo[j] if q[j] < self.q_lo[j] else self.q_hi[j]))
         if (np.abs(dq) > self.dq_stop).any():
             j = int(np.argmax(np.abs(dq) / self.dq_max))
             return self.note(VELOCITY_LIMIT, j, float(dq[j]), float(self.dq_max[j]))

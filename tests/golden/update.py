@@ -21,8 +21,8 @@ def main() -> None:
     from fondue_cli.errors import FondueError
     from fondue_cli.output.planfile import plan_dict
     from fondue_cli.planning.plan import plan_task
-    from fondue_cli.task.recipe import is_recipe
     from fondue_cli.task.load import load_task
+    from fondue_cli.task.recipe import is_recipe
 
     for task_file in sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p)):
         task = load_task(task_file)

@@ -39,7 +39,7 @@ def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
     while len(out) < n:
         left = deadline - time.monotonic()
         if left <= 0:
-            raise socket.timeout()
+            raise TimeoutError()
         sock.settimeout(left)
         chunk = sock.recv(n - len(out))
         if not chunk:
@@ -96,7 +96,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                                  "(connection refused): is the Franka Control Interface (FCI) activated "
                                  "in Desk, and is this the robot's address (the control box's, not the "
                                  "arm's)?") from None
-        except socket.timeout:
+        except TimeoutError:
             raise HandshakeError("connect", f"no answer from {address}:{P.COMMAND_PORT} within "
                                  f"{timeout:g} s: is the robot on, on this network (ping {address}), "
                                  "and not behind a firewall?") from None
@@ -110,7 +110,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                     + P.CONNECT_REQUEST.pack(P.VERSION, port))
         try:
             body = _response(tcp, P.Command.CONNECT, 0, time.monotonic() + timeout)
-        except (socket.timeout, ConnectionResetError, OSError):
+        except (TimeoutError, ConnectionResetError, OSError):
             raise HandshakeError("handshake", f"{address}:{P.COMMAND_PORT} accepted the connection but did "
                                  f"not answer the FCI handshake within {timeout:g} s: is it a Franka robot "
                                  "with FCI active (and not already busy with another client)?") from None
@@ -123,7 +123,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
         udp.settimeout(timeout)
         try:
             data, _ = udp.recvfrom(4096)
-        except socket.timeout:
+        except TimeoutError:
             raise HandshakeError("state", f"the robot at {address} accepted the connection but sent no "
                                  f"state (UDP) within {timeout:g} s: a firewall on this computer may block "
                                  "UDP from the robot") from None
@@ -136,7 +136,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             tcp.sendall(P.header(P.Command.GET_ROBOT_MODEL, 1, 0))
             try:
                 body = _response(tcp, P.Command.GET_ROBOT_MODEL, 1, time.monotonic() + timeout)
-            except (socket.timeout, ConnectionResetError, OSError):
+            except (TimeoutError, ConnectionResetError, OSError):
                 raise HandshakeError("model", f"the robot at {address} did not send its model (URDF) "
                                      f"within {timeout:g} s") from None
             import xml.etree.ElementTree as ET
@@ -144,7 +144,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             try:
                 root = ET.fromstring(body[1:].decode("utf-8", "replace"))
                 result.joints = [j.get("name") for j in root.iter("joint")]
-                result.has_flange = any(l.get("name") == "link8" for l in root.iter("link"))
+                result.has_flange = any(link.get("name") == "link8" for link in root.iter("link"))
             except ET.ParseError:
                 raise HandshakeError("model", f"the robot at {address} sent a model that is not valid "
                                      "URDF") from None

@@ -96,7 +96,7 @@ def end_effector_load() -> Load:
     model = build_arm_model()
     j7 = model.getJointId(panda.JOINT_NAMES[-1])
     root = ET.parse(panda.urdf_path()).getroot()
-    link7 = next(l for l in root.findall("link") if l.get("name") == "panda_link7")
+    link7 = next(link for link in root.findall("link") if link.get("name") == "panda_link7")
     inertial = link7.find("inertial")
     xyz = [float(v) for v in inertial.find("origin").get("xyz").split()]
     t = inertial.find("inertia")

@@ -43,8 +43,8 @@ import selectors
 import socket
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -69,7 +69,7 @@ class Fault:
     arg: str = ""
 
     @classmethod
-    def parse(cls, text: str) -> "Fault":
+    def parse(cls, text: str) -> Fault:
         t = text.strip()
         for kind in ("silent", "drop-tcp"):
             if t == kind or t.startswith(kind + "@"):
@@ -251,8 +251,8 @@ class FCIServer:
 
     def _gating(self) -> list[int]:
         """The arms whose client is in its command loop (they pace the lockstep clock)."""
-        return [l.index for l in self.links
-                if l.commanding and self.world.arms[l.index].moving and l.conn is not None]
+        return [link.index for link in self.links
+                if link.commanding and self.world.arms[link.index].moving and link.conn is not None]
 
     # ------------------------------------------------------------------ one tick
 
@@ -607,8 +607,8 @@ class FCIServer:
 
     def stats(self) -> dict:
         return {"ticks": self.tick_id, "overruns": self.overruns,
-                "arms": [{"address": l.address, "commands": l.commands, "lost": l.lost}
-                         for l in self.links]}
+                "arms": [{"address": link.address, "commands": link.commands, "lost": link.lost}
+                         for link in self.links]}
 
     def close(self) -> None:
         for link in self.links:

@@ -79,7 +79,7 @@ class Emulator:
         self._err = None
         self.log = ""
 
-    def __enter__(self) -> "Emulator":
+    def __enter__(self) -> Emulator:
         cmd = [sys.executable, "-m", "fondue_cli", "fci-sim", *self.args]
         for a in self.addresses:
             cmd += ["--address", a]
