@@ -103,7 +103,7 @@ class Contact:
     arm: str
     link: str
     other: str
-    position: tuple[float, float, float]
+    position: tuple[float, ...]  # (x, y, z)
     depth: float
 
     def describe(self) -> str:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import time as _time
 from dataclasses import dataclass
+from typing import Self
 
 import numpy as np
 import pinocchio as pin
@@ -318,7 +319,7 @@ class SimBackend:
                                       physicsClientId=self.cid)
         self._pushes = keep
 
-    def __enter__(self) -> SimBackend:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -293,7 +293,7 @@ def from_rpy(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> np.ndarray:
         w = c_y c_p c_r + s_y s_p s_r        x = c_y c_p s_r - s_y s_p c_r
         y = c_y s_p c_r + s_y c_p s_r        z = s_y c_p c_r - c_y s_p s_r
     """
-    if all(isinstance(a, (int, float)) for a in (roll, pitch, yaw)):
+    if isinstance(roll, (int, float)) and isinstance(pitch, (int, float)) and isinstance(yaw, (int, float)):
         cos, sin = math.cos, math.sin
         r, p, y = 0.5 * float(roll), 0.5 * float(pitch), 0.5 * float(yaw)
     else:

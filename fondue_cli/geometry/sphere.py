@@ -75,7 +75,7 @@ def _point(x: ArrayLike, name: str) -> np.ndarray:
     return x
 
 
-def _pair(x: ArrayLike, y: ArrayLike, xname: str = "x", yname: str = "y"):
+def _pair(x: ArrayLike, y: ArrayLike, xname: str = "x", yname: str = "y") -> tuple[np.ndarray, np.ndarray]:
     x = _point(x, xname)
     y = _point(y, yname)
     if x.shape != y.shape:

@@ -47,6 +47,7 @@ class BackgroundLogWriter:
         # A program of its own (not multiprocessing): no re-import of the caller's __main__.
         self._proc = subprocess.Popen([sys.executable, "-m", "fondue_cli.logs.background"],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        assert self._proc.stdin is not None and self._proc.stdout is not None  # both piped
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
         #: samples whose write_samples call is wholly in the pipe: the writer process receives
@@ -77,6 +78,7 @@ class BackgroundLogWriter:
     def _feed(self) -> None:
         while True:
             item = self._queue.get()
+            assert self._proc.stdin is not None
             if item is _STOP:
                 try:
                     self._proc.stdin.close()
@@ -131,6 +133,7 @@ class BackgroundLogWriter:
         self._queue.put(_STOP)
         self._feeder.join(timeout)
         result = None
+        assert self._proc.stdout is not None
         try:
             out = self._proc.stdout.read()
             self._proc.wait(timeout)
@@ -177,7 +180,7 @@ def _serve(inp, out) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from fondue_cli.logs.writer import RunLogWriter
 
-    writer = None
+    writer: RunLogWriter | None = None
     result = ("error", "no log was opened")
     try:
         while True:
@@ -193,7 +196,7 @@ def _serve(inp, out) -> int:
                 writer = RunLogWriter(*args, **kw)
                 out.write(_READY)
                 out.flush()
-            elif name == "close":
+            elif name == "close" and writer is not None:
                 result = ("ok", str(writer.close(**kw)))
                 break
             else:

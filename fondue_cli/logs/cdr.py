@@ -71,7 +71,7 @@ class CdrTemplate:
                     raise ValueError(f"{schema_name}.{name}: values are not contiguous")
             self.fields[name] = _Field(name, start, count)
             k += count
-        formats = {"sec": ("<i4", self._sec), "nsec": ("<u4", self._nsec)}
+        formats: dict[str, tuple[object, int]] = {"sec": ("<i4", self._sec), "nsec": ("<u4", self._nsec)}
         for f in self.fields.values():
             formats[f.name] = (("<f8", (f.count,)) if f.count > 1 else "<f8", f.offset)
         self._dtype = np.dtype({

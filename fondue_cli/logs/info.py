@@ -19,6 +19,7 @@ import io
 import os
 import struct
 from pathlib import Path
+from typing import Any
 
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs import channels as ch
@@ -118,7 +119,7 @@ def _parse(opcode: int, body: bytes):
     from mcap.data_stream import ReadDataStream
     from mcap.records import AttachmentIndex, Channel, Metadata, MetadataIndex, Schema, Statistics
 
-    cls = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA: Metadata,
+    cls: Any = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA: Metadata,
            OP_METADATA_INDEX: MetadataIndex, OP_ATTACHMENT_INDEX: AttachmentIndex}[opcode]
     return cls.read(ReadDataStream(io.BytesIO(body)))
 

@@ -179,8 +179,7 @@ def _cdr_many(schema, payloads: list[bytes]) -> dict:
     for key in ("position", "velocity", "effort"):
         if schema.name == ch.JOINT_STATE:
             out[key] = np.asarray(out.get(key, np.full((n, len(names)), np.nan)), float).reshape(n, len(names))
-    out["names"] = names
-    return out
+    return {**out, "names": names}
 
 
 def _objects(update) -> list[dict]:

@@ -118,4 +118,4 @@ class RunRecord:
         meta = dict(self.meta, dt=self.dt,
                     events=[e.__dict__ for e in self.events])
         data["meta"] = np.array(json.dumps(meta, default=str))
-        np.savez_compressed(path, **data)
+        np.savez_compressed(path, allow_pickle=True, **data)

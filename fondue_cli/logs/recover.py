@@ -100,7 +100,7 @@ def scan(path: Path, problem: str, profile: str) -> LogInfo:
                 metadata[r.name] = decode_metadata(r.metadata)
         elif isinstance(r, Attachment):
             attachments.append(r.name)
-    duration = (t1 - t0) / 1e9 if total else 0.0
+    duration = (t1 - t0) / 1e9 if t0 is not None and t1 is not None else 0.0  # both set by any message
     channels = [ChannelInfo(c.topic, c.schema, c.encoding, c.count, c.count / duration if duration > 0 else None)
                 for _, c in sorted(chans.items())]
     events = _events(chans, schemas, t0_run(metadata, t0))

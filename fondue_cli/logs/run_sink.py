@@ -22,12 +22,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import APPROACH, TRACK
 from fondue_cli.logs.samples import ArmSamples, SampleChunk
+
+if TYPE_CHECKING:
+    from fondue_cli.logs.background import BackgroundLogWriter
+    from fondue_cli.logs.writer import RunLogWriter
 
 
 class McapSink:
@@ -48,7 +53,7 @@ class McapSink:
         self.keep_open = keep_open
         self.background = background
         self.writer_kwargs = writer_kwargs
-        self._writer = None
+        self._writer: RunLogWriter | BackgroundLogWriter | None = None
         self._plan = None
         self._step: str | None = None
         self._closed_path: Path | None = None
@@ -89,6 +94,7 @@ class McapSink:
                 oe[no_target] = np.nan
             arms[name] = ArmSamples(rec.q[sl].copy(), rec.dq[sl].copy(), rec.tau[sl].copy(), p, ori, p_ref,
                                     ori_ref, pe, oe, rec.step_time[sl] * 1e6, phase == TRACK)
+        assert t is not None  # a record has arms
         w.write_samples(SampleChunk(t, arms))
 
     def event(self, record, event) -> None:
@@ -135,6 +141,7 @@ class McapSink:
             if key in meta:
                 info.setdefault(key, meta[key])
         task = self._plan.task if self._plan is not None else self.task
+        Writer: type[BackgroundLogWriter] | type[RunLogWriter]
         if self.background:
             from fondue_cli.logs.background import BackgroundLogWriter as Writer
         else:

@@ -103,7 +103,7 @@ class RunStats:
         self.steps.append(Step(name, t, t, ok, reason))
 
     def as_dict(self, ended: str) -> dict:
-        duration = 0.0 if self.t_first is None else self.t_last - self.t_first
+        duration = 0.0 if self.t_first is None or self.t_last is None else self.t_last - self.t_first
         return {
             "ended": ended,  # "closed" | "aborted: ..." (the writer saw its run die)
             "samples": self.samples,

@@ -16,7 +16,7 @@ def _rad(x: float | None) -> str:
     return "-" if x is None else f"{x:.2e}"
 
 
-def _size(n: int) -> str:
+def _size(n: float) -> str:
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"

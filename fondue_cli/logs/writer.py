@@ -226,6 +226,7 @@ class RunLogWriter:
         timing_values = np.full((n, len(self.arms)), np.nan)
         for arm, s in c.arms.items():
             position, orientation = self._measured(arm, s)
+            assert s.position_error is not None and s.orientation_error is not None  # checked() fills them in
             has_target = np.isfinite(s.target_position).all(axis=1) & np.isfinite(s.target_orientation).all(axis=1)
             has_error = np.isfinite(s.position_error) & np.isfinite(s.orientation_error)
             js = self._joint_tpl[arm].encode(ns, position=s.q, velocity=s.dq, effort=s.tau).tobytes()

@@ -31,6 +31,7 @@ class CondensedForm:
     def z(self, u_all: np.ndarray) -> np.ndarray:
         """Controls of all arms -> z = [S^x x_0 + S^u u; u] per arm."""
         L, p = self.problem.layout, self.problem
+        assert p.x0 is not None  # build_condensed checked it
         u = u_all.reshape(L.n_arms, (L.K - 1) * L.nu)
         x = (self.Sx @ p.x0.T).T + u @ self.Su.T
         return L.join(x.reshape(L.n_arms, L.K, L.nx), u.reshape(L.n_arms, L.K - 1, L.nu))
@@ -44,6 +45,7 @@ def _condense(rows: Rows, problem: LQTProblem, Sx: np.ndarray, Su: np.ndarray) -
     C = rows.C.tocsc()
     M = np.zeros((rows.m, L.n_arms * nU))
     rhs = rows.b.astype(float).copy()
+    assert problem.x0 is not None  # build_condensed checked it
     for a in range(L.n_arms):
         base = a * L.per_arm
         Cx = C[:, base : base + nX]
@@ -65,7 +67,7 @@ def build_condensed(problem: LQTProblem) -> CondensedForm:
     for a in range(L.n_arms):
         sl = slice(a * nU, (a + 1) * nU)
         H = problem.r * np.eye(nU)
-        if problem.Q is not None:
+        if problem.Q is not None and problem.mu is not None:
             Qd = sp.block_diag(list(problem.Q[a]), format="csr")
             QSu = Qd @ Su
             H = H + Su.T @ QSu

@@ -83,7 +83,7 @@ def build_sparse(problem: LQTProblem) -> SparseForm:
     q = np.zeros(L.n)
     blocks = []
     for a in range(L.n_arms):
-        if problem.Q is not None:
+        if problem.Q is not None and problem.mu is not None:
             Qx = sp.block_diag(list(problem.Q[a]), format="csr")
             q_a = -2.0 * np.einsum("kij,kj->ki", problem.Q[a], problem.mu[a]).reshape(-1)
             q[a * L.per_arm : a * L.per_arm + nX] = q_a

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
@@ -24,7 +25,7 @@ def _finite(x: float | None) -> float | None:
 
 
 def item_json(r: ItemReport) -> dict:
-    d = {
+    d: dict[str, Any] = {
         "type": r.type,
         "t": _finite(r.t),
         "residual": float(r.residual),

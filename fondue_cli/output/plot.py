@@ -136,7 +136,7 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
         a, b = [j for j in range(3) if j != i]
         A, B = np.meshgrid(np.linspace(lo[a], hi[a], 2), np.linspace(lo[b], hi[b], 2))
         C = (c.offset - n[a] * A - n[b] * B) / n[i]
-        grid = [None, None, None]
+        grid: list[np.ndarray | None] = [None, None, None]
         grid[a], grid[b], grid[i] = A, B, C
         ax.plot_surface(*grid, color="tab:gray", alpha=0.15)
     elif isinstance(c, m.Box) and (c.position_min is not None or c.position_max is not None):

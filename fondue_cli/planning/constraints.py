@@ -89,7 +89,7 @@ class Compiler:
     def _S(self, arm: str, s: np.ndarray, quantity: str) -> sp.csr_matrix:
         return sample_rows(self.L, self.tl, self.index[arm], s, quantity)
 
-    def _block(self, item: Item, sense: str, C: sp.spmatrix, b: np.ndarray, t: np.ndarray) -> Block:
+    def _block(self, item: Item, sense: str, C: sp.spmatrix, b: np.ndarray, t: np.ndarray | float) -> Block:
         C = sp.csr_matrix(C)
         b = np.asarray(b, float).reshape(-1)
         t = np.broadcast_to(np.asarray(t, float), b.shape).copy()

@@ -69,6 +69,8 @@ def problem_of(task: m.Task, arm: m.Arm) -> OrientationProblem:
     w_goal = arm.goal.angular_velocity
     vias = tuple(sorted((c.k, c.orientation) for c in task.constraints
                         if isinstance(c, m.OrientationVia) and c.arm == arm.name))
+    # a start is a whole state (the given one, or home's), so is the goal's orientation
+    assert start.orientation is not None and start.angular_velocity is not None and q_goal is not None
     return OrientationProblem(task.order, task.knot_dt, task.K, start.orientation,
                               start.angular_velocity, q_goal, w_goal, vias)
 

@@ -78,6 +78,7 @@ def plan_mpc(p: OrientationProblem) -> ArmOrientation:
             phi = h * w_t + 0.5 * h * h * a[0]
             w_t = w_t + h * a[0]
         else:
+            assert w is not None  # a first-order plan solves every horizon
             w_all[t] = w[0]
             phi = h * w[0]
         q[t + 1] = quat.normalize(quat.multiply(quat.from_rotvec(phi), q[t]))

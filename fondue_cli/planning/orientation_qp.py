@@ -177,26 +177,34 @@ class LinearisedSystem:
             fixed.append((L.a(ks), -0.5 * h * h * eye))
         for cols, mats in fixed:
             rr, cc = _blocks(rows, cols)
-            R.append(rr), C.append(cc), V.append(mats.reshape(-1))
+            R.append(rr)
+            C.append(cc)
+            V.append(mats.reshape(-1))
         row += 3 * (K - 1)
         if p.order == 2:
             rows = row + 3 * ks
             for cols, mats in ((L.w(ks + 1), eye), (L.w(ks), -eye), (L.a(ks), -h * eye)):
                 rr, cc = _blocks(rows, cols)
-                R.append(rr), C.append(cc), V.append(mats.reshape(-1))
+                R.append(rr)
+                C.append(cc)
+                V.append(mats.reshape(-1))
             row += 3 * (K - 1)
         self.targets = [(0, p.q_start)] + list(p.vias) + [(K - 1, p.q_goal)]
         self._target_rows = row
         for k, _ in self.targets:
             rr, cc = _blocks(np.array([row]), L.d(np.array([k])))
-            R.append(rr), C.append(cc), V.append(np.eye(3).reshape(-1))
+            R.append(rr)
+            C.append(cc)
+            V.append(np.eye(3).reshape(-1))
             row += 3
         self.rates = []
         if p.order == 2:
             self.rates = [(0, p.w_start)] + ([(K - 1, p.w_goal)] if p.w_goal is not None else [])
             for k, _ in self.rates:
                 rr, cc = _blocks(np.array([row]), L.w(np.array([k])))
-                R.append(rr), C.append(cc), V.append(np.eye(3).reshape(-1))
+                R.append(rr)
+                C.append(cc)
+                V.append(np.eye(3).reshape(-1))
                 row += 3
         self.m = row
         n = L.n

@@ -82,7 +82,7 @@ class Plan:
     solver: SolverReport
     cost: float  # control_weight * sum ||u_k||^2 over arms
     seconds: float  # wall time of plan_task
-    orientation: dict[str, ori.ArmOrientation] = None  # per arm, with steps and seconds
+    orientation: dict[str, ori.ArmOrientation] | None = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
 
@@ -105,9 +105,9 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
     rotations = _hand_rotations(task, orientations)
     groups: list[GroupPlan] = []
-    for arms in arm_groups(task):
+    for group in arm_groups(task):
         try:
-            groups.append(plan_group(task, arms, form, rotations))
+            groups.append(plan_group(task, group, form, rotations))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:
@@ -215,6 +215,7 @@ def _boundary_orientation(task: m.Task, key: tuple, o: ori.ArmOrientation) -> di
     else:
         q_target = arm.goal.orientation if arm.goal.orientation is not None else arm.planned_start.orientation
         k = task.K - 1
+    assert q_target is not None  # a start has an orientation (the given one, or home's)
     return {"orientation_error_rad": ori.via_error(o.q, k, q_target)}
 
 

@@ -122,7 +122,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
     fixed: list[Block] = []
     for name in arms:
         fixed += comp.start(task.arms[name]) + comp.goal(task.arms[name])
-    keep_outs: list[m.KeepOut] = []
+    keep_outs: list[m.KeepOut | m.Separation] = []
     for c in task.constraints:
         if not set(c.arms) <= set(arms):
             continue
@@ -138,6 +138,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
     z, res = _solve(sysm, L, fixed, x0, form, stats, build)
     if res is not None:
         raise _failure(task, sysm, L, fixed, res, arms)
+    assert z is not None  # _solve gives z or the failed result
 
     blocks = list(fixed)
     steps, history = 0, []
@@ -152,6 +153,7 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
             z_new, res = _solve(sysm, L, fixed + ko, x0, form, stats, build)
             if res is not None:
                 raise _failure(task, sysm, L, fixed + ko, res, arms)
+            assert z_new is not None
             steps += 1
             xn, _ = L.split(z_new)
             change = float(np.max(np.abs(xn[..., :3] - x[..., :3])))
@@ -233,7 +235,7 @@ def _solve(sysm, L: Layout, blocks: list[Block], x0: np.ndarray, form: str, stat
     build += time.perf_counter() - t0
     res = solve(f.qp)
     stats.add(res, build, f.qp.n, f.qp.A_eq.shape[0], f.qp.G.shape[0])
-    if not res.ok:
+    if not res.ok or res.z is None:  # z is None unless solved
         return None, res
     return f.z(res.z), None
 

@@ -9,19 +9,24 @@ events inside the step; waits add the pot's temperature as they fast-forward.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fondue_cli.logs.run_sink import McapSink
 from fondue_cli.task import model as m
 
+if TYPE_CHECKING:
+    from fondue_cli.logs.background import BackgroundLogWriter
+    from fondue_cli.logs.writer import RunLogWriter
+
 
 class _StepSink(McapSink):
     """A motion's sink writing into the recipe's open writer (phases as plain events)."""
 
-    def __init__(self, writer, step: str, task) -> None:
+    def __init__(self, writer: RunLogWriter | BackgroundLogWriter, step: str, task) -> None:
         super().__init__(Path("unused"), task, keep_open=True)
-        self._writer = writer
+        self._writer: RunLogWriter | BackgroundLogWriter = writer
         self._step_name = step
 
     def begin(self, plan) -> None:
@@ -39,6 +44,7 @@ class RecipeLog:
     """The recipe's log; ``background`` writes in another process (the default for runs)."""
 
     def __init__(self, path: str | Path, recipe, task: m.Task, info: dict, background: bool = True) -> None:
+        Writer: type[BackgroundLogWriter] | type[RunLogWriter]
         if background:
             from fondue_cli.logs.background import BackgroundLogWriter as Writer
         else:

@@ -16,7 +16,7 @@ from fondue_cli.run.report import stats
 def _arm_figures(result: RecipeResult) -> dict[str, dict[str, Any]]:
     """Per arm over every motion step: errors on the tracked samples, peaks on all samples."""
     tau_max, dq_max = np.asarray(panda.TAU_MAX), np.asarray(panda.DQ_MAX)
-    acc: dict[str, dict[str, list]] = {}
+    acc: dict[str, dict[str, Any]] = {}
     for step in result.steps:
         if step.run is None:
             continue

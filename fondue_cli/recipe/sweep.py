@@ -64,7 +64,7 @@ def _shift(obj: ObjectSpec, d: np.ndarray) -> ObjectSpec:
 def _scale(obj: ObjectSpec, k_radius: float, k_height: float) -> ObjectSpec:
     """A bigger (or taller) one: the shape scaled, frames and parts moved with the surface;
     the bottom stays on what it stands on."""
-    s = dict(obj.shape)
+    s = dict(obj.shape or {})
     h0 = float(s.get("height", 0.0))
     if "radius" in s:
         s["radius"] = float(s["radius"]) * k_radius
@@ -135,7 +135,7 @@ def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress
                      "report": report})
         if progress is not None:
             progress(i, runs[-1])
-    ok = sum(r["ok"] for r in runs)
+    ok = sum(bool(r["ok"]) for r in runs)
     reasons: dict[str, int] = {}
     for r in runs:
         if not r["ok"]:

@@ -37,6 +37,7 @@ from fondue_cli.backends.sim import (
     pb,  # PyBullet, imported without its banner (fondue_cli.backends)
 )
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.recipe import thermometer as th
 from fondue_cli.robot import panda
 from fondue_cli.sensors.thermal import PotThermalModel
 from fondue_cli.task.scene import Scene
@@ -100,7 +101,7 @@ class RecipeWorld(SimBackend):
                 self.state.pots[sname] = pot
                 self.state.max_temperature[sname] = pot.temperature
                 self._add_contents(pot, self.state.contents.get(s.model, {}))
-        self.thermometers: dict[str, object] = {}
+        self.thermometers: dict[str, th.ModelThermometer | th.SerialThermometer] = {}
         self._time_offset = 0.0
         #: kitchen time that passed without physics (waits, :meth:`fast_forward`), s
         self.fast_forwarded_s = 0.0
@@ -114,7 +115,7 @@ class RecipeWorld(SimBackend):
         if spec is None or not spec.parts:
             return super()._add_object(obj)
         shapes = [(obj.shape, np.zeros(3), np.array([1.0, 0, 0, 0]))] + list(spec.parts)
-        kw = dict(shapeTypes=[], radii=[], halfExtents=[], lengths=[], collisionFramePositions=[],
+        kw: dict[str, list] = dict(shapeTypes=[], radii=[], halfExtents=[], lengths=[], collisionFramePositions=[],
                   collisionFrameOrientations=[])
         for shape, p, q in shapes:
             kind = shape["type"]
@@ -165,8 +166,6 @@ class RecipeWorld(SimBackend):
         """How sensors are read: ``model`` (the heat model), ``firmware`` (the heat model through
         the simulated probe and its real firmware), or a serial port for every sensor; a scene
         sensor with ``port:`` is always read there. See :mod:`fondue_cli.recipe.thermometer`."""
-        from fondue_cli.recipe import thermometer as th
-
         self.close_thermometers()
         for sname, s in self.scene.sensors.items():
             if s.port is not None:
@@ -223,6 +222,7 @@ class RecipeWorld(SimBackend):
             self._move_fingers(arm, 0.5 * (width or 0.0), force or 20.0)
             return None
         # grasp: the hand must be at the frame, then both fingers must end on the object
+        assert target is not None  # the recipe reader requires a grasp's target
         obj = target.split(".")[0]
         if arm in self.held:
             return f"arm '{a.name}' already holds '{self.held[arm].name}'"
@@ -378,7 +378,7 @@ class RecipeWorld(SimBackend):
     def _heat(self, dt: float) -> None:
         for sname, pot in self.state.pots.items():
             s = self.scene.sensors[sname]
-            pot.on_burner = s.burner is not None and self._on(s.model, s.burner)
+            pot.on_burner = s.burner is not None and s.model is not None and self._on(s.model, s.burner)
             pot.advance(dt)
             self.state.max_temperature[sname] = max(self.state.max_temperature[sname], pot.temperature)
 

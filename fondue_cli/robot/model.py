@@ -143,6 +143,7 @@ def damped_inverse(
                 return symmetrize_upper(inv, inv), lam2
     e, V = np.linalg.eigh(A)
     if lam2 is None:
+        assert isinstance(damping, Damping)  # a constant λ set lam2 above
         lam2 = damping.lambda2(float(np.sqrt(max(e[0], 0.0))))
     return (V / (e + lam2)) @ V.T, lam2
 

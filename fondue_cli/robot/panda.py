@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import os
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -86,7 +87,7 @@ def package_version() -> str:
 
 def description_dir() -> Path:
     """``.../panda_description`` inside the installed ``example-robot-data``."""
-    path = Path(importlib.metadata.distribution(DISTRIBUTION).locate_file(_PANDA_DIR))
+    path = Path(str(importlib.metadata.distribution(DISTRIBUTION).locate_file(_PANDA_DIR)))
     if not (path / "urdf" / "panda.urdf").is_file():
         raise FileNotFoundError(
             f"the Panda URDF of {DISTRIBUTION} {package_version()} is not at {path}/urdf; "
@@ -100,20 +101,26 @@ def urdf_path() -> Path:
     return description_dir() / "urdf" / "panda.urdf"
 
 
+def _find(element: ET.Element, path: str) -> ET.Element:
+    """The sub-element at ``path`` (the Panda URDF has it)."""
+    found = element.find(path)
+    if found is None:
+        raise ValueError(f"<{element.tag} name={element.get('name')!r}> of the Panda URDF has no {path}")
+    return found
+
+
 def urdf_limits() -> dict[str, np.ndarray]:
     """Limits read from the URDF's ``<limit>`` tags of the arm joints (for cross-checks).
 
     Returns ``q_min``, ``q_max``, ``dq_max``, ``tau_max`` arrays of shape (7,).
     """
-    import xml.etree.ElementTree as ET
-
     root = ET.parse(urdf_path()).getroot()
     rows = {}
     for joint in root.iter("joint"):
         name = joint.get("name")
         if name in JOINT_NAMES:
-            lim = joint.find("limit")
-            rows[name] = [float(lim.get(k)) for k in ("lower", "upper", "velocity", "effort")]
+            lim = _find(joint, "limit")
+            rows[name] = [float(lim.attrib[k]) for k in ("lower", "upper", "velocity", "effort")]
     table = np.array([rows[n] for n in JOINT_NAMES])
     keys = ("q_min", "q_max", "dq_max", "tau_max")
     return {k: table[:, i] for i, k in enumerate(keys)}
@@ -177,8 +184,6 @@ def pybullet_urdf_text() -> str:
       fixed joint does not. The original links keep their PyBullet indices (the new
       joints come last in the file, so they get the last indices) but report zero mass.
     """
-    import xml.etree.ElementTree as ET
-
     directory = description_dir()
     root = ET.parse(urdf_path()).getroot()
     for mesh in root.iter("mesh"):
@@ -193,14 +198,14 @@ def pybullet_urdf_text() -> str:
             raise FileNotFoundError(f"mesh {target} referenced by the Panda URDF is missing")
         mesh.set("filename", target.as_posix())
 
-    children = {j.find("child").get("link") for j in root.iter("joint")}
+    children = {_find(j, "child").attrib["link"] for j in root.iter("joint")}
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     added = []
     for link in root.findall("link"):
         inertial = link.find("inertial")
         if inertial is None or link.get("name") not in children:
             continue  # the fixed base keeps its inertial (PyBullet gives it mass 0 anyway)
-        tensor = inertial.find("inertia")
+        tensor = _find(inertial, "inertia")
         ixx, ixy, ixz, iyy, iyz, izz = (float(tensor.get(k, "0")) for k in keys)
         if ixy == ixz == iyz == 0.0:
             continue
@@ -212,11 +217,11 @@ def pybullet_urdf_text() -> str:
         if any(rpy):
             raise ValueError(f"{link.get('name')}: rotated <inertial> origins are not handled")
         e, V = _principal_axes(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
-        mass = inertial.find("mass").get("value")
-        name = link.get("name") + INERTIA_LINK_SUFFIX
+        mass = _find(inertial, "mass").attrib["value"]
+        name = link.attrib["name"] + INERTIA_LINK_SUFFIX
         # an explicit zero inertial (PyBullet gives a link without one a mass of 1 kg)
         origin.set("xyz", "0 0 0")
-        inertial.find("mass").set("value", "0")
+        _find(inertial, "mass").set("value", "0")
         for k in keys:
             tensor.set(k, "0")
         new_link = ET.Element("link", name=name)
@@ -226,7 +231,7 @@ def pybullet_urdf_text() -> str:
         diagonal = (e[0], 0.0, 0.0, e[1], 0.0, e[2])
         ET.SubElement(new_inertial, "inertia", {k: _fmt([x]) for k, x in zip(keys, diagonal)})
         joint = ET.Element("joint", name=name + "_joint", type="fixed")
-        ET.SubElement(joint, "parent", link=link.get("name"))
+        ET.SubElement(joint, "parent", link=link.attrib["name"])
         ET.SubElement(joint, "child", link=name)
         ET.SubElement(joint, "origin", xyz=" ".join(xyz.split()), rpy=_fmt(_rpy(V)))
         added += [new_link, joint]

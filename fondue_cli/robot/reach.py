@@ -120,7 +120,7 @@ def solve_ik(
         oMf = pin.updateFramePlacement(m, d, fid)
         e[:3] = p_target - oMf.translation
         pos_err = float(np.linalg.norm(e[:3]))
-        if full:
+        if R_target is not None:
             e[3:] = _rotation_error(oMf.rotation, R_target)
             rot_err = float(np.linalg.norm(e[3:]))
         else:

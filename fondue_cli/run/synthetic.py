@@ -32,10 +32,14 @@ class SyntheticRun:
         """Samples [start, stop) as a chunk, times shifted by ``t_offset`` s."""
         sl = slice(start, stop)
         arms = {name: ArmSamples(a.q[sl], a.dq[sl], a.tau[sl], a.position[sl], a.orientation[sl],
-                                 a.target_position[sl], a.target_orientation[sl], a.position_error[sl],
-                                 a.orientation_error[sl], a.control_us[sl], None)
+                                 a.target_position[sl], a.target_orientation[sl], _part(a.position_error, sl),
+                                 _part(a.orientation_error, sl), _part(a.control_us, sl), None)
                 for name, a in self.arms.items()}
         return SampleChunk(self.t[sl] + t_offset, arms)
+
+
+def _part(x: np.ndarray | None, sl: slice) -> np.ndarray | None:
+    return None if x is None else x[sl]
 
 
 def synthetic_run(plan) -> SyntheticRun:
@@ -77,7 +81,8 @@ def synthetic_run(plan) -> SyntheticRun:
         pe = np.linalg.norm(s.position - P, axis=1)
         oe = np.asarray(quat.angle_between(s.orientation, O))
         control_us = 40.0 + 5.0 * rng.standard_normal(n).clip(-3, 3)
-        arms[name] = ArmSamples(Q, dQ, tau, P, O, s.position.copy(), s.orientation.copy(), pe, oe, control_us)
+        arms[name] = ArmSamples(Q, dQ, tau, P, O, s.position.copy(), s.orientation.copy(), pe, oe,  # type: ignore[arg-type]
+                                control_us)  # (np.gradient of one axis is one array; numpy's stubs say a tuple)
     return SyntheticRun(np.asarray(t, float), arms)
 
 
@@ -108,12 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     plan = plan_task(task)
     run = synthetic_run(plan)
     if args.background:
-        from fondue_cli.logs.background import BackgroundLogWriter as Writer
-    else:
-        from fondue_cli.logs.writer import RunLogWriter as Writer
-    w = Writer(args.log, task, plan, info={"backend": "synthetic"})
-    if args.background:
+        from fondue_cli.logs.background import BackgroundLogWriter
+
+        w = BackgroundLogWriter(args.log, task, plan, info={"backend": "synthetic"})
         print(f"writer {w.pid}", flush=True)
+    else:
+        from fondue_cli.logs.writer import RunLogWriter
+
+        w = RunLogWriter(args.log, task, plan, info={"backend": "synthetic"})
     n = len(run)
     period = float(run.t[-1]) + plan.task.dt
     fed = 0

@@ -74,12 +74,12 @@ class ConstraintReader:
                 r.error(f"{what}.at = {f:g} is outside the motion", node.get("at"),
                         "`at` is a fraction of the motion between 0 and 1 (use at_s for seconds)")
                 return None
-            if self.K is None:
+            if self.K is None or self.knot_dt is None:
                 return None
             k = int(math.floor(f * (self.K - 1) + 0.5))
         else:
             s = r.number(node.get("at_s"), f"{what}.at_s", unit="s")
-            if s is None or self.K is None:
+            if s is None or self.K is None or self.duration is None or self.knot_dt is None:
                 return None
             if not -1e-12 <= s <= self.duration * (1 + 1e-12):
                 r.error(f"{what}.at_s = {s:g} s is outside the motion (0 .. {self.duration:g} s)",
@@ -95,7 +95,7 @@ class ConstraintReader:
         if len(has) > 1:
             r.error(f"{what} gives both `during` and `during_s`", node, "keep one")
             return None
-        if self.K is None:
+        if self.K is None or self.duration is None or self.knot_dt is None:
             return None
         if not has:
             return m.Window(0, self.K - 1, 0.0, self.duration)
@@ -185,8 +185,8 @@ class ConstraintReader:
             axes = self._axes(cm.get("axes"), f"{what}.axes")
         sense = r.string(cm.get("sense"), f"{what}.sense", SENSES) if "sense" in cm else "eq"
         rel = relative_object(self.r, cm, what, self.objects)
-        bad = t is None or axes is None or sense is None or rel is False or arm is None
-        if ("position" in cm and p is None) or ("velocity" in cm and v is None) or bad:
+        if (("position" in cm and p is None) or ("velocity" in cm and v is None) or t is None or axes is None
+                or sense is None or rel is False or arm is None):
             return None
         if rel is not None:
             Rm = quat.to_matrix(rel.orientation)
@@ -200,7 +200,7 @@ class ConstraintReader:
         k, tk = t
         return m.Via(**base, arm=arm, k=k, t=tk, position=p, velocity=v, axes=axes, sense=sense)
 
-    def _axes(self, node: YNode, what: str) -> tuple[int, ...] | None:
+    def _axes(self, node: YNode | None, what: str) -> tuple[int, ...] | None:
         r = self.r
         seq = r.sequence(node, what)
         if seq is None:
@@ -228,7 +228,7 @@ class ConstraintReader:
         if axis is not None and np.linalg.norm(axis) < 1e-9:
             r.error(f"{what}.axis has zero length", cm.get("axis"), "give the direction the arm arrives from")
             axis = None
-        if None in (t, distance, straight, arm) or axis is None:
+        if t is None or distance is None or straight is None or arm is None or axis is None or self.K is None:
             return None
         k, tk = t
         if k == self.K - 1 and distance > 0:
@@ -286,14 +286,15 @@ class ConstraintReader:
     def _c_meet(self, cm: YMap, what, arm, base, arms, system):
         r = self.r
         t = self._time(cm, what)
-        names = None
+        names: list[str] | None = None
         seq = r.sequence(cm.get("arms"), f"{what}.arms")
         if seq is not None:
             if len(seq) != 2:
                 r.error(f"{what}.arms must name two arms, not {len(seq)}", seq, "e.g. arms: [left, right]")
             else:
-                names = [self._arm_name(item, f"{what}.arms", arms) for item in seq]
-                if None in names:
+                got = [self._arm_name(item, f"{what}.arms", arms) for item in seq]
+                names = [n for n in got if n is not None]
+                if len(names) < len(got):
                     names = None
                 elif names[0] == names[1]:
                     r.error(f"{what}.arms names '{names[0]}' twice", seq, "a meeting needs two different arms")
@@ -404,8 +405,9 @@ class ConstraintReader:
         if len(seq) != 2:
             r.error(f"{what}.arms must name two arms, not {len(seq)}", seq, "e.g. arms: [left, right]")
             return None
-        names = [self._arm_name(item, f"{what}.arms", None) for item in seq]
-        if None in names:
+        got = [self._arm_name(item, f"{what}.arms", None) for item in seq]
+        names = [n for n in got if n is not None]
+        if len(names) < len(got):
             return None
         if names[0] == names[1]:
             r.error(f"{what}.arms names '{names[0]}' twice", seq, "it relates two different arms")
@@ -454,7 +456,7 @@ class ConstraintReader:
             else:
                 w = r.vector(wnode, f"{tw}.weights")
                 W = None if w is None else np.diag(w)
-            if None in (name, t, qty) or W is None:
+            if name is None or t is None or qty is None or W is None:
                 ok = False
                 continue
             if rows is not None and W.shape[0] != rows:
@@ -497,6 +499,7 @@ class ConstraintReader:
                 x = pose.position
                 if c.on_hand:
                     qo = pose.orientation if pose.orientation is not None else arm.planned_start.orientation
+                    assert qo is not None  # a start has an orientation (the given one, or home's)
                     x = x + quat.to_matrix(qo) @ c.point
                 d = float(c.distance(x))
                 if d < c.radius:

@@ -138,7 +138,7 @@ class Halfspace(Constraint):
     arm: str = ""
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     offset: float = 0.0
-    window: Window | None = None
+    window: Window = field(kw_only=True)  # every reader gives one (the whole motion by default)
     type = "halfspace"
 
     @property
@@ -151,7 +151,7 @@ class Box(Constraint):
     """Per-axis position bounds and |velocity| bounds over the window (NaN = no bound)."""
 
     arm: str = ""
-    window: Window | None = None
+    window: Window = field(kw_only=True)  # every reader gives one (the whole motion by default)
     position_min: np.ndarray | None = None  # (3,)
     position_max: np.ndarray | None = None  # (3,)
     speed_max: np.ndarray | None = None  # (3,)
@@ -192,7 +192,7 @@ class KeepOut(Constraint):
     arm: str = ""
     center: np.ndarray = field(default_factory=lambda: np.zeros(3))
     radius: float = 0.0
-    window: Window | None = None
+    window: Window = field(kw_only=True)  # every reader gives one (the whole motion by default)
     half: np.ndarray = field(default_factory=lambda: np.zeros(3))
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     around: str | None = None  # the object it was built around, for reports
@@ -228,7 +228,7 @@ class Separation(Constraint):
     arm_a: str = ""
     arm_b: str = ""
     distance: float = 0.0
-    window: Window | None = None
+    window: Window = field(kw_only=True)  # every reader gives one (the whole motion by default)
     type = "separation"
 
     @property

@@ -7,6 +7,7 @@ and what would be right (docs/task-format.md, "Poses and orientations").
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 
@@ -38,7 +39,7 @@ def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
     return out
 
 
-def read_shape(r: Reader, node: YNode, name: str) -> dict | None:
+def read_shape(r: Reader, node: YNode | None, name: str) -> dict | None:
     """A shape mapping ({sphere|box|cylinder: {...}}) -> dict (or None, recorded)."""
     sm = r.mapping(node, f"objects.{name}.shape", optional=("sphere", "box", "cylinder"))
     if sm is None:
@@ -130,7 +131,7 @@ def read_orientation(r: Reader, node: YNode | None, what: str) -> np.ndarray | N
 
 
 def relative_object(r: Reader, node: YMap, what: str, objects: dict[str, m.SceneObject]
-                    ) -> m.SceneObject | None | bool:
+                    ) -> m.SceneObject | Literal[False] | None:
     """The object named by ``relative_to`` (None when absent, False when unknown)."""
     if "relative_to" not in node:
         return None
@@ -165,7 +166,8 @@ def read_pose(r: Reader, node: YNode | None, what: str, home: m.Pose | None, goa
     if pm is None:
         return None
     p = r.vector(pm.get("position"), f"{what}.position", unit="m")
-    q = read_orientation(r, pm.get("orientation"), f"{what}.orientation") if "orientation" in pm else None
+    onode = pm.get("orientation")
+    q = read_orientation(r, onode, f"{what}.orientation") if "orientation" in pm else None
     v = _rate(r, pm.get("velocity"), f"{what}.velocity", goal, "m/s")
     w = _rate(r, pm.get("angular_velocity"), f"{what}.angular_velocity", goal, "rad/s")
     rel = relative_object(r, pm, what, objects)
@@ -177,11 +179,11 @@ def read_pose(r: Reader, node: YNode | None, what: str, home: m.Pose | None, goa
         q = quat.multiply(rel.orientation, q) if q is not None else None
         v = Rm @ v if v is not None else None
         w = Rm @ w if w is not None else None
-    return m.Pose(p, q, v, w, pm.mark, pm.get("orientation").mark if q is not None else None)
+    return m.Pose(p, q, v, w, pm.mark, onode.mark if onode is not None and q is not None else None)
 
 
 def _rate(r: Reader, node: YNode | None, what: str, allow_free: bool, unit: str
-          ) -> np.ndarray | None | bool:
+          ) -> np.ndarray | Literal[False] | None:
     """A velocity vector, zero when absent, None when `free` (goals only); False if bad."""
     if node is None:
         return np.zeros(3)

@@ -23,7 +23,8 @@ expression's names are known, every gripper names an arm and an object of the sc
 from __future__ import annotations
 
 import difflib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,7 +62,7 @@ class Step:
 class MoveStep(Step):
     """A motion: its YAML body, turned into a Task when the step starts (objects where they are)."""
 
-    body: YMap = None
+    body: YNode = field(kw_only=True)  # a mapping, unless the task file is not one
     arms: tuple[str, ...] = ()
     file: str = ""
     text: str = ""
@@ -80,7 +81,7 @@ class GripperStep(Step):
 
 @dataclass(frozen=True)
 class WaitStep(Step):
-    until: ex.Expression = None
+    until: ex.Expression = field(kw_only=True)
     timeout: float = 0.0  # s
     kind = "wait"
 
@@ -96,7 +97,7 @@ class RepeatStep(Step):
 
 @dataclass(frozen=True)
 class CheckStep(Step):
-    condition: ex.Expression = None
+    condition: ex.Expression = field(kw_only=True)
     kind = "check"
 
 
@@ -154,7 +155,8 @@ class _RecipeBuilder:
                         optional=("parameters", "dt", "system", "planner", "tracking"))
         if top is None:
             return None
-        v = top.get("fondue").value if isinstance(top.get("fondue"), YScalar) else None
+        version = top.get("fondue")
+        v = version.value if isinstance(version, YScalar) else None
         if v != FORMAT_VERSION or isinstance(v, bool):
             r.error(f"unsupported format version {v!r}", top.get("fondue"),
                     f"this fondue reads `fondue: {FORMAT_VERSION}`")
@@ -171,7 +173,7 @@ class _RecipeBuilder:
                         r.error(f"objects.{obj.name}.contents.{cname} = '{e}' reads '{n}', which is not "
                                 "a parameter of the recipe", obj.mark,
                                 f"add it under `parameters:` (known: {', '.join(params) or 'none'})")
-        defaults = {k: top.get(k) for k in ("dt", "system", "planner", "tracking") if k in top}
+        defaults = {k: top.entries[k] for k in ("dt", "system", "planner", "tracking") if k in top}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
             return None
@@ -182,8 +184,8 @@ class _RecipeBuilder:
     def _parameters(self, node: YNode | None) -> dict[str, float]:
         out: dict[str, float] = {}
         pm = self.r.mapping(node, "parameters", optional=node.keys() if isinstance(node, YMap) else ())
-        for key in (pm.keys() if pm is not None else []):
-            v = self.r.number(pm.get(key), f"parameters.{key}")
+        for key, knode in (pm.entries.items() if pm is not None else ()):
+            v = self.r.number(knode, f"parameters.{key}")
             if v is not None:
                 out[key] = v
         return out
@@ -238,7 +240,7 @@ class _RecipeBuilder:
         base = dict(path=path, name=name or f"{action} {path}", mark=sm.mark, retries=retries or 0)
         return getattr(self, f"_{action}")(sm.get(action), f"{what} ({action})", base)
 
-    def _on_failure(self, node: YNode, what: str) -> int | None:
+    def _on_failure(self, node: YNode | None, what: str) -> int | None:
         if isinstance(node, YScalar) and node.value == "stop":
             return 0
         fm = self.r.mapping(node, f"{what}.on_failure", required=("retry",))
@@ -251,7 +253,8 @@ class _RecipeBuilder:
         if not isinstance(node, YMap):
             self.r.error(f"{what} must be a motion (duration, arms, constraints), not {node.describe()}", node)
             return None
-        arms = tuple(node.get("arms").keys()) if isinstance(node.get("arms"), YMap) else ()
+        arms_node = node.get("arms")
+        arms = tuple(arms_node.keys()) if isinstance(arms_node, YMap) else ()
         return MoveStep(**base, body=node, arms=arms, file=self.file, text=self.text)
 
     def _task(self, node: YNode, what: str, base: dict) -> Step | None:
@@ -268,7 +271,8 @@ class _RecipeBuilder:
         root = parse_yaml(text, str(path))
         if isinstance(root, YMap) and "fondue" in root.entries:
             root = YMap(root.mark, {k: v for k, v in root.entries.items() if k != "fondue"}, root.key_marks)
-        arms = tuple(root.get("arms").keys()) if isinstance(root, YMap) and isinstance(root.get("arms"), YMap) else ()
+        arms_node = root.get("arms") if isinstance(root, YMap) else None
+        arms = tuple(arms_node.keys()) if isinstance(arms_node, YMap) else ()
         return MoveStep(**base, body=root, arms=arms, file=str(path), text=text)
 
     def _arm(self, node: YNode | None, what: str) -> str | None:
@@ -384,7 +388,7 @@ def arm_pose_after(task: m.Task, name: str) -> m.Pose:
     return m.Pose(arm.goal.position, q, np.zeros(3), np.zeros(3), arm.goal.mark, arm.goal.orientation_mark)
 
 
-def motion_task(recipe: Recipe, step: MoveStep, starts: dict[str, m.Pose | None],
+def motion_task(recipe: Recipe, step: MoveStep, starts: Mapping[str, m.Pose | None],
                 poses: dict | None, diags: Diagnostics, check_reach: bool = True) -> m.Task | None:
     """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``."""
     ctx = StepContext(world_objects(recipe.scene, poses), recipe.scene.bases, starts,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from fondue_cli.robot.model import PandaModel
@@ -28,7 +30,7 @@ def make_tracker(controller: str, model: PandaModel, reference: Reference, track
     if controller not in TRACKERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, not {controller!r}")
     posture = tracking.posture if tracking.posture is not None else q_start
-    kw = dict(priority=tracking.priority, bandwidth=tracking.bandwidth, horizon=tracking.horizon,
+    kw: dict[str, Any] = dict(priority=tracking.priority, bandwidth=tracking.bandwidth, horizon=tracking.horizon,
               posture=posture, integral=tracking.integral,
               max_position_error=tracking.max_position_error,
               max_orientation_error=tracking.max_orientation_error)

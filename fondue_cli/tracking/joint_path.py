@@ -42,7 +42,6 @@ def start_configuration(model: PandaModel, position: np.ndarray, rotation: np.nd
     lim = model.limits
     seed = np.asarray(seed, float)
     seeds = [seed, np.array(panda.READY_Q)] + ik_seeds(model, position, 16)
-    found = None
     for m in (margin, 0.2 * margin):  # room inside the limits if possible, else less
         found = _closest(model, seeds, position, rotation, lim.q_min + m, lim.q_max - m, tol, seed)
         if found[1] < 1e-9 and found[2] < 1e-9:

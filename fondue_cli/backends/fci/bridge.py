@@ -121,8 +121,8 @@ class ArmBody:
         self.success = 1.0
         self._record = np.zeros(1, P.ROBOT_STATE)
         # writable views of the record's fields (arrays: the field; scalars: a (1,) array)
-        self._v = {name: self._record[name][0] if P.ROBOT_STATE.fields[name][0].shape
-                   else self._record[name] for name in P.ROBOT_STATE.names}
+        self._v = {name: self._record[name][0] if P.ROBOT_STATE[name].shape
+                   else self._record[name] for name in P.ROBOT_STATE.names or ()}
         self._static_fields()
 
     # ------------------------------------------------------------------ configuration

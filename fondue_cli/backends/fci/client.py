@@ -143,7 +143,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
 
             try:
                 root = ET.fromstring(body[1:].decode("utf-8", "replace"))
-                result.joints = [j.get("name") for j in root.iter("joint")]
+                result.joints = [j.get("name", "") for j in root.iter("joint")]
                 result.has_flange = any(link.get("name") == "link8" for link in root.iter("link"))
             except ET.ParseError:
                 raise HandshakeError("model", f"the robot at {address} sent a model that is not valid "

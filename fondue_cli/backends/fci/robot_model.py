@@ -41,6 +41,14 @@ class Load:
     inertia: np.ndarray
 
 
+def _find(element: ET.Element, path: str) -> ET.Element:
+    """The sub-element at ``path`` (the Panda URDF has it)."""
+    found = element.find(path)
+    if found is None:
+        raise ValueError(f"<{element.tag} name={element.get('name')!r}> of the Panda URDF has no {path}")
+    return found
+
+
 def _arm_name(name: str) -> str:
     return name[len("panda_"):] if name.startswith("panda_") else name
 
@@ -58,7 +66,7 @@ def fci_urdf() -> str:
     for link in root.findall("link"):
         if link.get("name") not in keep_links:
             continue
-        new = ET.SubElement(out, "link", name=_arm_name(link.get("name")))
+        new = ET.SubElement(out, "link", name=_arm_name(link.attrib["name"]))
         inertial = link.find("inertial")
         if inertial is not None:
             new.append(inertial)
@@ -67,14 +75,14 @@ def fci_urdf() -> str:
         name = joint.get("name")
         if name not in keep_joints:
             continue
-        new = ET.SubElement(out, "joint", name=_arm_name(name), type=joint.get("type"))
+        new = ET.SubElement(out, "joint", name=_arm_name(joint.attrib["name"]), type=joint.attrib["type"])
         for tag in ("origin", "parent", "child", "axis", "limit", "dynamics"):
             el = joint.find(tag)
             if el is None:
                 continue
             el = ET.fromstring(ET.tostring(el))
             if tag in ("parent", "child"):
-                el.set("link", _arm_name(el.get("link")))
+                el.set("link", _arm_name(el.attrib["link"]))
             new.append(el)
         if name in ddq:
             ET.SubElement(new, "position_based_velocity_limits", velocity_offset="0.0",
@@ -97,11 +105,10 @@ def end_effector_load() -> Load:
     j7 = model.getJointId(panda.JOINT_NAMES[-1])
     root = ET.parse(panda.urdf_path()).getroot()
     link7 = next(link for link in root.findall("link") if link.get("name") == "panda_link7")
-    inertial = link7.find("inertial")
-    xyz = [float(v) for v in inertial.find("origin").get("xyz").split()]
-    t = inertial.find("inertia")
-    ixx, ixy, ixz, iyy, iyz, izz = (float(t.get(k)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
-    I7 = pin.Inertia(float(inertial.find("mass").get("value")), np.array(xyz),
+    xyz = [float(v) for v in _find(link7, "inertial/origin").attrib["xyz"].split()]
+    t = _find(link7, "inertial/inertia")
+    ixx, ixy, ixz, iyy, iyz, izz = (float(t.attrib[k]) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+    I7 = pin.Inertia(float(_find(link7, "inertial/mass").attrib["value"]), np.array(xyz),
                      np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
     ee_in_j7 = model.inertias[j7] - I7
     flange = model.frames[model.getFrameId("panda_link8")].placement  # in joint 7's frame

@@ -43,7 +43,7 @@ import selectors
 import socket
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,7 +147,7 @@ class FCIServer:
     """
 
     def __init__(self, world: World, addresses: list[str], clock: str = "lockstep",
-                 faults: list[Fault] = (), lockstep_timeout: float = 0.5,
+                 faults: Sequence[Fault] = (), lockstep_timeout: float = 0.5,
                  log: Callable[[str], None] = print) -> None:
         if clock not in ("lockstep", "wall"):
             raise ValueError(clock)
@@ -303,7 +303,7 @@ class FCIServer:
                 link.message_id = self.tick_id
             rec = body.fill_state(link.message_id, link.success_rate())
             try:
-                link.udp.sendto(rec, link.client_udp)
+                link.udp.sendto(rec, link.client_udp)  # type: ignore[call-overload]  # numpy declares ndarray a Buffer from Python 3.12 on
             except OSError:
                 pass
             link.last_sent_id = link.message_id

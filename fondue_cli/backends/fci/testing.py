@@ -22,6 +22,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
+from typing import IO
 
 from fondue_cli.exceptions import EmulatorError
 
@@ -62,7 +64,7 @@ class Emulator:
     or 127.0.0.1, 127.0.0.2, ... with ``standard=True`` (``fondue fci-sim``'s own default).
     """
 
-    def __init__(self, args: list[str] = (), addresses: list[str] | None = None,
+    def __init__(self, args: Sequence[str] = (), addresses: list[str] | None = None,
                  arms: int | None = None, startup_timeout: float = 60.0, standard: bool = False) -> None:
         self.args = list(args)
         n = arms or (len(addresses) if addresses else None)
@@ -76,7 +78,7 @@ class Emulator:
             self.addresses = free_loopback(n)
         self.startup_timeout = startup_timeout
         self.proc: subprocess.Popen | None = None
-        self._err = None
+        self._err: IO[str] | None = None
         self.log = ""
 
     def __enter__(self) -> Emulator:
@@ -87,6 +89,7 @@ class Emulator:
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + self.startup_timeout
         buf = b""
+        assert self.proc.stdout is not None  # a pipe
         fd = self.proc.stdout.fileno()
         while b"fci-sim: ready" not in buf:
             left = deadline - time.monotonic()

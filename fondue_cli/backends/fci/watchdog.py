@@ -114,7 +114,7 @@ class Watchdog:
         os.ftruncate(self._memfd, _SIZE)
         self._mem = mmap.mmap(self._memfd, _SIZE)
         self._sock, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self._proc = subprocess.Popen(
+        self._proc: subprocess.Popen | None = subprocess.Popen(
             [sys.executable, "-m", "fondue_cli.backends.fci.watchdog", str(self._memfd),
              str(child.fileno()), str(os.getpid()), repr(self.grace)],
             pass_fds=(self._memfd, child.fileno()), stdin=subprocess.DEVNULL)
