@@ -55,6 +55,9 @@ from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 
 from .base import TORQUE, VELOCITY, BackendFault, Command, Contact, Discretization, RobotState
+from .fci.client import HandshakeError, probe
+from .fci.protocol import VERSION
+from .fci.watchdog import Watchdog, robot_sockets, tcp_state
 
 _clock = time.perf_counter
 
@@ -90,7 +93,7 @@ class RobotFault(BackendFault):
 
 def _pylibfranka():
     try:
-        import pylibfranka
+        import pylibfranka  # lazy and optional: the franka extra
     except ImportError:
         raise FondueError("the franka backend needs pylibfranka: pip install 'fondue-cli[franka]' "
                           "(pylibfranka 0.21.3, libfranka's Python binding)", exit_code=1) from None
@@ -217,8 +220,6 @@ class FrankaBackend:
         self._compute = np.zeros((self._cap, n), np.float64)
         self._cycle = np.zeros(self._cap, np.float64)
         self._limits()
-        from .fci.watchdog import Watchdog
-
         self._wd = Watchdog()
         try:
             self._connect(probe_timeout)
@@ -239,8 +240,6 @@ class FrankaBackend:
         self.q_hi = np.asarray(panda.Q_MAX, float) - margin
 
     def _connect(self, probe_timeout: float) -> None:
-        from .fci.client import HandshakeError, probe
-
         fr = _pylibfranka()
         rt = fr.RealtimeConfig.kEnforce if self.realtime == "enforce" else fr.RealtimeConfig.kIgnore
         for a in self.arms:
@@ -251,8 +250,6 @@ class FrankaBackend:
                 raise FondueError(f"{who}: {e.message}", exit_code=1) from None
             a.server_version = p.server_version
             if not p.compatible:
-                from .fci.protocol import VERSION
-
                 raise FondueError(
                     f"{who}: the robot speaks FCI protocol version {p.server_version}, this "
                     f"pylibfranka {fr.__version__} speaks {VERSION}: install the libfranka version "
@@ -766,14 +763,10 @@ def _peer_closed(fd: int) -> bool:
     """Whether the robot closed the TCP connection first (libfranka may close its side later)."""
     if fd < 0:
         return False
-    from .fci.watchdog import tcp_state
-
     return tcp_state(fd) in ("CLOSE_WAIT", "LAST_ACK", "CLOSING")
 
 
 def _tcp_fds(address: str) -> list[int]:
-    from .fci.watchdog import robot_sockets
-
     try:
         ip = socket.gethostbyname(address)
     except OSError:

@@ -21,6 +21,7 @@ from typing import Any
 import click
 import numpy as np
 
+from fondue_cli import __version__
 from fondue_cli.errors import FondueError
 from fondue_cli.exceptions import HandshakeError
 
@@ -34,12 +35,11 @@ def _item(name: str, status: str, detail: str) -> dict[str, str]:
 def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
     """The computer: versions, real-time kernel and limits (``required``: a robot on the network
     with real-time scheduling enforced; else a missing real-time kernel is only a warning)."""
-    from fondue_cli import __version__
-
     env: dict[str, Any] = {"fondue": __version__, "python": platform.python_version(),
                            "kernel": f"{platform.system()} {platform.release()}"}
     checks = []
     try:
+        # lazy and optional: the franka extra
         import pylibfranka
 
         env["pylibfranka"] = pylibfranka.__version__
@@ -47,7 +47,7 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
         env["pylibfranka"] = None
         checks.append(_item("pylibfranka", FAIL, "not installed: pip install 'fondue-cli[franka]'"))
         return env, checks
-    from fondue_cli.backends.fci import protocol as P
+    from fondue_cli.backends.fci import protocol as P  # lazy: backends/ loads PyBullet, ~25 ms
 
     env["fci_protocol"] = P.VERSION
     rt_kernel = Path("/sys/kernel/realtime").is_file() and \
@@ -72,6 +72,7 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
 
 def _robot_section(name: str, address: str, realtime: str, recover: bool, motion: bool,
                    ) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.fci import protocol as P
     from fondue_cli.backends.fci.client import probe
     from fondue_cli.robot import panda
@@ -153,6 +154,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
 
 def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
     from fondue_cli.backends.franka import RobotFault
     from fondue_cli.robot import panda
@@ -254,6 +256,7 @@ def check(backend: str, robots: tuple[str, ...], realtime: str, recover: bool, n
     The tiny motion turns joint 7 (the flange) by 0.05 rad and back in one second; keep the
     robot's surroundings clear and the user stop at hand.
     """
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.franka import is_loopback
 
     parsed = []

@@ -51,6 +51,7 @@ def fci_sim(arms: int | None, clock: str, task_file: str | None, addresses: tupl
 
     Prints one line per arm with its address, then "ready"; runs until Ctrl-C or SIGTERM.
     """
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.fci import protocol as P
     from fondue_cli.backends.fci.bridge import World, default_layout
     from fondue_cli.backends.fci.server import Fault, FCIServer, is_loopback

@@ -7,6 +7,7 @@ numpy; the other commands import what they need when they run.
 from __future__ import annotations
 
 import json
+import shutil
 
 import click
 
@@ -27,6 +28,7 @@ def inspect(log_file: str, as_json: bool) -> None:
     A truncated log (the run was killed) is reported as such, with what can be recovered;
     the exit code is then 1.
     """
+    # lazy, like this module (cli.LazyGroup): the MCAP reader, ~20 ms
     from fondue_cli.logs.info import read_info
 
     info = read_info(log_file)
@@ -48,6 +50,7 @@ def inspect(log_file: str, as_json: bool) -> None:
               help="Where to write the repaired log.")
 def repair(log_file: str, output: str) -> None:
     """Rewrite a truncated LOG into a valid, indexed MCAP with everything that can be read."""
+    # lazy, like this module (cli.LazyGroup): the MCAP reader and writer, ~0.1 s
     from fondue_cli.logs.repair import repair as do_repair
 
     r = do_repair(log_file, output)
@@ -62,17 +65,17 @@ def repair(log_file: str, output: str) -> None:
               "opening the viewer (headless).")
 def view(log_file: str, rrd_file: str | None) -> None:
     """Open LOG in Rerun: 3-D scene with planned and measured paths, error/torque/temperature plots."""
+    # lazy, like this module (cli.LazyGroup): the MCAP reader, ~20 ms
     from fondue_cli.logs.info import check_file
 
     check_file(log_file)
     try:
+        # lazy: Rerun, numpy and Pinocchio, ~1 s
         from fondue_cli.logs.view import build
     except ImportError as err:  # pragma: no cover - rerun-sdk is a dependency
         raise FondueError([Diagnostic(f"fondue log view needs rerun-sdk: {err}",
                                       hint="pip install rerun-sdk")], exit_code=1) from None
     if rrd_file is None:
-        import shutil
-
         if shutil.which("rerun") is None:
             raise FondueError([Diagnostic("the Rerun viewer (`rerun`) is not on PATH",
                                           hint="pip install rerun-sdk, or write a recording with --rrd OUT.rrd")],
@@ -92,6 +95,7 @@ def view(log_file: str, rrd_file: str | None) -> None:
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="The PNG to write.")
 def plot(log_file: str, output: str) -> None:
     """Draw LOG into a PNG: paths in 3-D, tracking error, torques against limits, temperature."""
+    # lazy, like this module (cli.LazyGroup): numpy, Pinocchio and the MCAP reader, ~0.6 s
     from fondue_cli.logs.plot import plot_log
 
     data = plot_log(log_file, output)

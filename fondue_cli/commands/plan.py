@@ -22,6 +22,7 @@ from fondue_cli.errors import Diagnostic, FondueError
 def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None, qp_form: str,
          orientation_method: str) -> None:
     """Plan the optimal trajectory of TASK and print what it achieves."""
+    # lazy, like this module (cli.LazyGroup): numpy, SciPy, Clarabel, Pinocchio, ~0.7 s
     from fondue_cli.output.summary import plan_summary
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
@@ -30,18 +31,21 @@ def plan(task_file: str, output: str | None, knots: bool, plot_file: str | None,
     result = plan_task(task, form=qp_form, orientation=orientation_method)
     click.echo(plan_summary(result))
     if output and output.endswith(".mcap"):
+        # lazy: the log writer (foxglove, mcap), ~60 ms, for an .mcap only
         from fondue_cli.logs.plan_log import write_plan_log
 
         n = write_plan_log(result, output, knots=knots)
         click.echo(f"  wrote {output} (MCAP log: the plan's poses at {n} instants per arm; "
                    f"fondue log view {output})")
     elif output:
+        # lazy, like this module (cli.LazyGroup): the plan file's module imports the planner, ~0.7 s
         from fondue_cli.output.planfile import write_plan
 
         write_plan(result, output, knots=knots)
         what = f"{result.timeline.K} knots" if knots else f"{result.timeline.N} samples"
         click.echo(f"  wrote {output} ({what} per arm)")
     if plot_file:
+        # lazy: matplotlib, ~0.6 s, for --plot only
         from fondue_cli.output.plot import plot_plan
 
         plot_plan(result, plot_file)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from fondue_cli.commands.run_recipe import run_recipe
 from fondue_cli.errors import FondueError
 from fondue_cli.task.model import CONTROLLERS
 
@@ -59,6 +60,7 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
     Exit code 4 when the run was stopped (a limit, the tracking-error bound, NaN, a
     collision); the reason is printed and the arms are held still.
     """
+    # lazy, like this module (cli.LazyGroup): numpy, SciPy, Pinocchio, ~0.7 s
     from fondue_cli.task.recipe import is_recipe
 
     if backend == "franka":  # real Pandas (or the FCI emulator) through pylibfranka
@@ -72,11 +74,10 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         if robots or recover or realtime != "auto":
             raise FondueError("--robot, --realtime and --recover are options of --backend franka", exit_code=2)
         if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
-            from fondue_cli.commands.run_recipe import run_recipe
-
             return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
                               log_file=log_file, plot_file=plot_file, report_file=report_file,
                               from_step=from_step, resume=resume, thermometer=thermometer)
+    # lazy: the run loop, trackers and PyBullet, ~0.3 s, not needed for a recipe
     from fondue_cli.run.session import run_file
 
     run_file(task_file, backend=backend, controller=controller, model_error=model_error, seed=seed,

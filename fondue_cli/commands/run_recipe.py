@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -15,6 +16,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
                log_file: str | None, plot_file: str | None, report_file: str | None,
                from_step: int, resume: str | None, thermometer: str = "model") -> None:
     """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
+    # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
     from fondue_cli.recipe.log import RecipeLog
     from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
     from fondue_cli.recipe.runner import RecipeRunner, _placeholder_task
@@ -61,8 +63,6 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
         log = None
         if log_file:
             task = _placeholder_task(recipe)
-            import dataclasses
-
             task = dataclasses.replace(task, objects=world_objects(recipe.scene), text=recipe.text, file=recipe.file)
             log = RecipeLog(log_file, recipe, task, info={"backend": "sim", "controller": controller,
                                                           "model_error": model_error, "recipe": recipe.name})
@@ -78,6 +78,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             state_file.write_text(json.dumps(snapshot(world)))
     click.echo(format_recipe_summary(report))
     if plot_file:
+        # lazy: matplotlib, ~0.6 s, for --plot only
         from fondue_cli.recipe.plot import plot_recipe
 
         plot_recipe(result, report, plot_file)

@@ -84,6 +84,7 @@ def sim(temperature: float, fault: str | None) -> None:
     The firmware and the simulator are built on first use (needs Debian's gcc-avr,
     avr-libc, binutils-avr, arduino-core-avr, libsimavr-dev, libelf-dev, pkg-config).
     """
+    # lazy: the simulator's process tools, ~20-50 ms, for `sensor sim` only
     from fondue_cli.sensors.simprobe import SimError, SimProbe, build
 
     probe = SimProbe(build(), temperature=temperature, fault=fault, realtime=True)

@@ -20,6 +20,7 @@ from fondue_cli.task.model import CONTROLLERS
 def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_file: str | None) -> None:
     """Run RECIPE, unedited, on N seeded perturbations of its scene: objects moved on the
     table, a bigger pot, a taller bottle. Prints each outcome and the success rate."""
+    # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
     from fondue_cli.recipe.sweep import sweep as run_sweep
     from fondue_cli.task.recipe import load_recipe
 

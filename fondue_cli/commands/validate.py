@@ -15,6 +15,7 @@ def validate(files: tuple[str, ...], no_plan: bool) -> None:
 
     A recipe's motions are checked where the arms will be after the steps before them.
     """
+    # lazy, like this module (cli.LazyGroup): numpy, SciPy, Pinocchio, ~0.7 s
     from fondue_cli.task.recipe import is_recipe
 
     bad: list[Diagnostic] = []
@@ -36,6 +37,7 @@ def _plural(n: int, word: str) -> str:
 
 
 def _task(path: str, no_plan: bool) -> str:
+    # lazy, like this module (cli.LazyGroup): the planner (SciPy, Clarabel), ~0.2 s
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.load import load_task
 
@@ -46,6 +48,7 @@ def _task(path: str, no_plan: bool) -> str:
 
 
 def _recipe(path: str, no_plan: bool) -> str:
+    # lazy, like this module (cli.LazyGroup): the planner (SciPy, Clarabel), ~0.2 s
     from fondue_cli.planning.plan import plan_task
     from fondue_cli.task.recipe import load_recipe
 

@@ -29,6 +29,7 @@ import threading
 from pathlib import Path
 
 from fondue_cli.errors import FondueError
+from fondue_cli.logs.meta import command_line
 
 _STOP = None
 _READY = b"R"
@@ -38,8 +39,7 @@ class BackgroundLogWriter:
     """A :class:`RunLogWriter` in a child process; same constructor arguments and methods."""
 
     def __init__(self, path: str | os.PathLike, task, plan=None, **kwargs):
-        from fondue_cli.logs.meta import command_line
-        from fondue_cli.logs.writer import partial_path
+        from fondue_cli.logs.writer import partial_path  # lazy: the writer (foxglove, ~60 ms) runs in the child
 
         kwargs.setdefault("command_line", command_line())
         self.path = Path(path)
@@ -178,7 +178,7 @@ def _recv(stream):
 def _serve(inp, out) -> int:
     """The writer process: apply every call to a RunLogWriter until close or the pipe's end."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from fondue_cli.logs.writer import RunLogWriter
+    from fondue_cli.logs.writer import RunLogWriter  # lazy: in the writer process only (~60 ms)
 
     writer: RunLogWriter | None = None
     result = ("error", "no log was opened")

@@ -15,6 +15,9 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+from mcap_ros2._dynamic import serialize_dynamic
+
+from fondue_cli.logs import channels as ch
 
 _SEC, _NSEC = 0x5A5A_0101, 0x3B9A_C9FE  # sentinels for the stamp (int32 sec, uint32 nanosec)
 
@@ -41,8 +44,6 @@ class CdrTemplate:
     """
 
     def __init__(self, schema_name: str, schema_text: str, example: dict, fields: dict[str, int]):
-        from mcap_ros2._dynamic import serialize_dynamic
-
         encode = serialize_dynamic(schema_name, schema_text)[schema_name]
         msg = dict(example)
         msg["header"] = {**example.get("header", {}), "stamp": {"sec": _SEC, "nanosec": _NSEC}}
@@ -124,8 +125,6 @@ class CdrTemplate:
 def joint_state_template(names: tuple[str, ...], frame_id: str = "", efforts: bool = True,
                          velocities: bool = True) -> CdrTemplate:
     """A JointState with these ``names``; ``position`` always, ``velocity``/``effort`` if asked."""
-    from fondue_cli.logs import channels as ch
-
     n = len(names)
     example = {"header": {"frame_id": frame_id}, "name": list(names), "position": [0.0] * n,
                "velocity": [0.0] * n if velocities else [], "effort": [0.0] * n if efforts else []}
@@ -139,7 +138,5 @@ def joint_state_template(names: tuple[str, ...], frame_id: str = "", efforts: bo
 
 def temperature_template(frame_id: str) -> CdrTemplate:
     """A sensor_msgs/msg/Temperature (°C; variance in °C², 0 = unknown)."""
-    from fondue_cli.logs import channels as ch
-
     example = {"header": {"frame_id": frame_id}, "temperature": 0.0, "variance": 0.0}
     return CdrTemplate(ch.TEMPERATURE, ch.TEMPERATURE_DEF, example, {"temperature": 1, "variance": 1})

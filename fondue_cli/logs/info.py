@@ -21,6 +21,9 @@ import struct
 from pathlib import Path
 from typing import Any
 
+from mcap.data_stream import ReadDataStream
+from mcap.records import AttachmentIndex, Channel, Metadata, MetadataIndex, Schema, Statistics
+
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
@@ -38,7 +41,7 @@ def check_file(path: str | os.PathLike) -> Path:
     """The path of an existing, readable file that starts like an MCAP, else FondueError."""
     p = Path(path)
     if not p.exists():
-        from fondue_cli.logs.writer import partial_path
+        from fondue_cli.logs.writer import partial_path  # lazy: the writer brings Pinocchio, ~0.5 s
 
         hint = "check the path; logs are written by `fondue run --log FILE.mcap` and `fondue plan -o FILE.mcap`"
         if partial_path(p).exists():
@@ -116,9 +119,6 @@ def _records(data: bytes):
 
 
 def _parse(opcode: int, body: bytes):
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import AttachmentIndex, Channel, Metadata, MetadataIndex, Schema, Statistics
-
     cls: Any = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA: Metadata,
            OP_METADATA_INDEX: MetadataIndex, OP_ATTACHMENT_INDEX: AttachmentIndex}[opcode]
     return cls.read(ReadDataStream(io.BytesIO(body)))

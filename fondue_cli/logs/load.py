@@ -13,9 +13,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_ros2._dynamic import generate_dynamic
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
+from fondue_cli.logs.cdr import joint_state_template, temperature_template
+from fondue_cli.logs.facts import decode_metadata
+from fondue_cli.logs.info import check_file
+from fondue_cli.logs.recover import Recovery, iter_records
 
 
 @dataclass
@@ -50,13 +57,6 @@ class LogData:
 
 def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     """Every channel fondue writes, as arrays; measured/target poses every ``pose_every``-th."""
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap_protobuf.decoder import DecoderFactory
-
-    from fondue_cli.logs.facts import decode_metadata
-    from fondue_cli.logs.info import check_file
-    from fondue_cli.logs.recover import Recovery, iter_records
-
     p = check_file(path)
     rec = Recovery()
     schemas: dict[int, Schema] = {}
@@ -155,10 +155,6 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
 
 def _cdr_many(schema, payloads: list[bytes]) -> dict:
     """Decode ROS 2 JointState / Temperature payloads at once (one layout) or one by one."""
-    from mcap_ros2._dynamic import generate_dynamic
-
-    from fondue_cli.logs.cdr import joint_state_template, temperature_template
-
     decode = generate_dynamic(schema.name, schema.data.decode())[schema.name]
     first = decode(payloads[0])
     if schema.name == ch.JOINT_STATE:

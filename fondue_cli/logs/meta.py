@@ -16,6 +16,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fondue_cli import __version__
+
 #: Distributions whose versions every log records (the ones that change what a run does).
 DEPENDENCIES = ("numpy", "scipy", "clarabel", "pin", "example-robot-data", "pybullet",
                 "foxglove-sdk", "mcap", "mcap-ros2-support", "rerun-sdk")
@@ -23,8 +25,6 @@ DEPENDENCIES = ("numpy", "scipy", "clarabel", "pin", "example-robot-data", "pybu
 
 def versions() -> dict[str, str]:
     """``{"fondue": ..., "python": ..., dist: version}``; missing ones are left out."""
-    from fondue_cli import __version__
-
     out = {"fondue": __version__, "python": sys.version.split()[0]}
     for dist in DEPENDENCIES:
         try:
@@ -82,7 +82,7 @@ def record(value: dict) -> dict[str, str]:
 
 def _jsonable(v: object) -> object:
     try:
-        import numpy as np
+        import numpy as np  # lazy: `fondue log` reads and repairs logs without numpy (~0.15 s)
 
         if isinstance(v, np.generic):
             return v.item()

@@ -12,11 +12,11 @@ import os
 
 import numpy as np
 
+from fondue_cli.logs.writer import RunLogWriter
+
 
 def write_plan_log(plan, path: str | os.PathLike, knots: bool = False) -> int:
     """Write the log; returns the number of instants per arm."""
-    from fondue_cli.logs.writer import RunLogWriter
-
     task = plan.task
     with RunLogWriter(path, task, plan, info={"kind": "plan", "orientation_method": plan.orientation_method,
                                               "qp_form": plan.solver.form}) as w:

@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fondue_cli.logs.load import ArmData, LogData
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs.load import ArmData, LogData, load_log
 from fondue_cli.logs.record import TRACK, RunRecord
 from fondue_cli.robot import panda
 
@@ -32,8 +33,6 @@ ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
 
 def plot_log(log: str | Path, out: str | Path) -> LogData:
     """Draw the log at ``log`` into the PNG ``out``; returns what was read."""
-    from fondue_cli.logs.load import load_log
-
     data = load_log(log, pose_every=10)
     plot_data(data, out)
     return data
@@ -74,7 +73,7 @@ def data_from_record(record: RunRecord, plan: Plan) -> LogData:
 
 
 def plot_data(data: LogData, out: str | Path) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -163,8 +162,6 @@ def _torque_panel(ax, a: ArmData, name: str, color: str, first: bool) -> None:
 
 
 def _object(ax, o: dict) -> None:
-    from fondue_cli.geometry import quaternion as quat
-
     R = quat.to_matrix(o["orientation"])
     s = o["size"]
     if o["kind"] == "cylinder":

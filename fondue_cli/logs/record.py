@@ -18,6 +18,7 @@ applied by the backend during the previous step), ``p``, ``p_ref`` (m), ``R``, `
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -109,8 +110,6 @@ class RunRecord:
 
     def save_npz(self, path: str) -> None:
         """Write every array and the events to a NumPy ``.npz`` archive (until the MCAP log)."""
-        import json
-
         data: dict[str, np.ndarray] = {}
         for name, arm in self.arms.items():
             for key, arr in arm.arrays().items():

@@ -14,6 +14,9 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
+
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs.facts import ChannelInfo, LogInfo, decode_metadata
 
@@ -32,16 +35,11 @@ def iter_records(path: str | Path, rec: Recovery, validate_crcs: bool = True):
 
     Stops quietly at the first record that is cut off or fails its CRC (``rec.stopped``).
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.stream_reader import StreamReader, breakup_chunk  # lazy: ~25 ms, to scan a log, not to inspect one
 
     keep = (Header, Schema, Channel, Message, Metadata, Attachment)
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=validate_crcs, emit_chunks=True)
-        from mcap.records import Chunk
-        from mcap.stream_reader import breakup_chunk
-
         try:
             for record in reader.records:
                 rec.records += 1
@@ -70,8 +68,6 @@ class _Channel:
 
 def scan(path: Path, problem: str, profile: str) -> LogInfo:
     """A :class:`LogInfo` of a truncated log from the records that can be read."""
-    from mcap.records import Attachment, Channel, Message, Metadata, Schema
-
     rec = Recovery()
     schemas: dict[int, Schema] = {}
     chans: dict[int, _Channel] = {}
@@ -128,7 +124,7 @@ def t0_run(metadata: dict, first_ns: int | None) -> int | None:
 
 def _events(chans: dict[int, _Channel], schemas: dict, start_ns: int | None) -> list[dict]:
     """The /events log lines, decoded with the schema stored in the file (protobuf)."""
-    from mcap_protobuf.decoder import DecoderFactory
+    from mcap_protobuf.decoder import DecoderFactory  # lazy: protobuf, ~70 ms, for a truncated log only
 
     out = []
     for c in chans.values():
@@ -167,6 +163,7 @@ def steps_from_events(events: list[dict]) -> list[dict]:
 
 def _errors(chans: dict[int, _Channel]) -> dict[str, dict]:
     """Tracking-error figures per arm from the recovered /arms/ARM/tracking_error messages."""
+    # lazy: numpy and the log's statistics (~0.2 s), for a truncated log only
     import numpy as np
 
     from fondue_cli.logs.cdr import joint_state_template

@@ -12,20 +12,18 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.writer import CompressionType, Writer
+
 from fondue_cli.errors import FondueError
 from fondue_cli.logs import channels as ch
-from fondue_cli.logs.info import check_file
+from fondue_cli.logs import meta
+from fondue_cli.logs.info import check_file, read_info
+from fondue_cli.logs.recover import Recovery, iter_records
 
 
 def repair(src: str | os.PathLike, dst: str | os.PathLike) -> dict:
     """Rewrite ``src`` into ``dst``; returns what was recovered (messages, stop reason)."""
-    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
-    from mcap.writer import CompressionType, Writer
-
-    from fondue_cli.logs import meta
-    from fondue_cli.logs.info import read_info
-    from fondue_cli.logs.recover import Recovery, iter_records
-
     src_p = check_file(src)
     dst_p = Path(dst)
     if dst_p.resolve() == src_p.resolve():

@@ -142,6 +142,7 @@ class McapSink:
                 info.setdefault(key, meta[key])
         task = self._plan.task if self._plan is not None else self.task
         Writer: type[BackgroundLogWriter] | type[RunLogWriter]
+        # lazy: the writer (foxglove, mcap), ~60 ms, for a run with --log only
         if self.background:
             from fondue_cli.logs.background import BackgroundLogWriter as Writer
         else:

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fondue_cli.geometry import quaternion as quat
+
 
 @dataclass
 class ArmSamples:
@@ -55,8 +57,6 @@ class ArmSamples:
         if pe is None:
             pe = np.linalg.norm(np.asarray(self.target_position) - self.position, axis=1)
         if oe is None:
-            from fondue_cli.geometry import quaternion as quat
-
             oe = np.asarray(quat.angle_between(self.target_orientation, self.orientation)).reshape(n)
         for name, a in (("position_error", pe), ("orientation_error", oe),
                         ("control_us", self.control_us), ("tracking", self.tracking)):

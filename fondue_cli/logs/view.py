@@ -17,13 +17,19 @@ without a viewer (headless, CI). A truncated log is first repaired into a tempor
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
+from fondue_cli.logs.info import check_file, read_info
+from fondue_cli.logs.load import load_log
+from fondue_cli.logs.repair import repair
 from fondue_cli.robot import panda
 
 TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every message on
@@ -32,8 +38,6 @@ ARM_COLORS = ((255, 140, 0), (148, 103, 189), (23, 190, 207), (140, 86, 75))
 
 def blueprint(arms: list[str], sensors: list[str]):
     """The layout: 3-D scene | tracking error / torques vs limits / temperature; events."""
-    import rerun.blueprint as rrb
-
     error = [f"/arms/{a}/tracking_error/position" for a in arms]
     torque = [f"/fondue/{a}/torque_fraction" for a in arms] + ["/fondue/torque_limit"]
     temperature = [f"/sensors/{s}/temperature" for s in sensors] or ["/sensors/**"]
@@ -63,18 +67,11 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
 
     Returns what was added (arms, sensors, points per path) for the command to print.
     """
-    import rerun as rr
-
-    from fondue_cli.logs.info import check_file, read_info
-    from fondue_cli.logs.load import load_log
-
     src = check_file(log)
     info = read_info(src)
     tmpdir = None
     try:
         if info.truncated:
-            from fondue_cli.logs.repair import repair
-
             tmpdir = tempfile.mkdtemp(prefix="fondue-view-")
             fixed = Path(tmpdir) / (src.stem + ".repaired.mcap")
             repair(src, fixed)
@@ -98,14 +95,10 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
         return {"arms": arms, "sensors": sensors, "truncated": info.truncated, **added}
     finally:
         if tmpdir is not None:
-            import shutil
-
             shutil.rmtree(tmpdir, ignore_errors=True)
 
 
 def _extras(rec, data) -> dict:
-    import rerun as rr
-
     world = rr.CoordinateFrame(ch.WORLD)
     out = {"planned_points": 0, "measured_points": 0}
     for i, (name, a) in enumerate(data.arms.items()):

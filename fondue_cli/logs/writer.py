@@ -16,20 +16,50 @@ Times: ``log_time`` = ``start_ns`` (ns since the Unix epoch) + t (s since the st
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
 from pathlib import Path
 
+import foxglove
 import numpy as np
+from foxglove import channels as fc
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from foxglove.messages import (
+    Color,
+    CubePrimitive,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    KeyValuePair,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Log,
+    LogLevel,
+    Point3,
+    Pose,
+    PoseInFrame,
+    PosesInFrame,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    Timestamp,
+    Vector3,
+)
 
+from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs import meta
 from fondue_cli.logs.cdr import CdrTemplate, joint_state_template, temperature_template
 from fondue_cli.logs.samples import SampleChunk
 from fondue_cli.logs.stats import ArmStats, RunStats
+from fondue_cli.output.planfile import plan_dict
+from fondue_cli.output.summary import plan_summary
 from fondue_cli.robot import panda
+from fondue_cli.robot.model import PandaModel
 
 CHUNK_SIZE = 1 << 20  # bytes, uncompressed
 FLUSH_INTERVAL = 1.0  # s of wall time
@@ -68,9 +98,6 @@ class RunLogWriter:
                  start_ns: int | None = None, chunk_size: int = CHUNK_SIZE,
                  flush_interval: float = FLUSH_INTERVAL, compression_threads: int = 0,
                  command_line: str | None = None):
-        import foxglove
-        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
-
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.start_ns = time.time_ns() if start_ns is None else int(start_ns)
@@ -81,8 +108,6 @@ class RunLogWriter:
         self._last_flush = time.monotonic()
         self._t_last = 0.0
         if self.path.parent and not self.path.parent.exists():
-            from fondue_cli.errors import FondueError
-
             raise FondueError(f"cannot write the log {self.path}: directory {self.path.parent} "
                               "does not exist", exit_code=2)
         if self.partial.exists():
@@ -99,8 +124,6 @@ class RunLogWriter:
             self._mcap = foxglove.open_mcap(str(self.partial), allow_overwrite=True,
                                             context=self._ctx, writer_options=opts)
         except Exception as err:  # foxglove raises its own error types for I/O
-            from fondue_cli.errors import FondueError
-
             raise FondueError(f"cannot write the log {self.partial}: {err}", exit_code=1) from None
         self._channels()
         self._write_inputs(task, plan, info or {}, command_line)
@@ -113,9 +136,6 @@ class RunLogWriter:
     # ------------------------------------------------------------------ setup
 
     def _channels(self) -> None:
-        import foxglove
-        from foxglove import channels as fc
-
         ctx = self._ctx
 
         def cdr(topic: str, tpl: CdrTemplate, definition: str, units: str) -> foxglove.Channel:
@@ -163,11 +183,6 @@ class RunLogWriter:
         self._mcap.write_metadata(ch.META_RUN, meta.record(run))
         self._mcap.write_metadata(ch.META_TASK, {"file": str(task.file), "text": task.text or ""})
         if plan is not None:
-            import json
-
-            from fondue_cli.output.planfile import plan_dict
-            from fondue_cli.output.summary import plan_summary
-
             self._mcap.write_metadata(ch.META_PLAN, {"summary": plan_summary(plan),
                                                      "satisfied": json.dumps(bool(plan.satisfied))})
             data = json.dumps(plan_dict(plan, knots=True)).encode()
@@ -175,8 +190,6 @@ class RunLogWriter:
                               media_type="application/json", data=data)
 
     def _write_static(self, task) -> None:
-        from foxglove.messages import FrameTransform, FrameTransforms, SceneUpdate
-
         ts = _stamp(self.start_ns)
         tfs = []
         for arm, a in task.arms.items():
@@ -193,8 +206,6 @@ class RunLogWriter:
 
     def write_plan(self, plan, t: float, step: str | None = None) -> None:
         """The planned paths of ``plan`` (whose time 0 is t s into the run), world frame."""
-        from foxglove.messages import PosesInFrame, SceneUpdate
-
         ns = self._ns(t)
         ts = _stamp(ns)
         entities = []
@@ -210,8 +221,6 @@ class RunLogWriter:
 
     def write_samples(self, chunk: SampleChunk) -> None:
         """Log n control samples of every arm (see :class:`SampleChunk` for units/frames)."""
-        from foxglove.messages import FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion, Vector3
-
         c = chunk.checked()
         n = len(c)
         if n == 0:
@@ -294,8 +303,6 @@ class RunLogWriter:
         missing = ~(np.isfinite(p).all(axis=1) & np.isfinite(q).all(axis=1))
         if missing.any():
             if arm not in self._models:
-                from fondue_cli.robot.model import PandaModel
-
                 bp, bq = self._base[arm]
                 self._models[arm] = PandaModel(base=(bp, quat.to_matrix(bq)))
             model = self._models[arm]
@@ -307,8 +314,6 @@ class RunLogWriter:
 
     def write_targets(self, t: np.ndarray, targets: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
         """Only the plan's poses (a plan log): arm -> (position (n, 3) m, orientation (n, 4) wxyz)."""
-        from foxglove.messages import FrameTransform, FrameTransforms, PoseInFrame
-
         t = np.asarray(t, float)
         ns_list = self._ns_array(t).tolist()
         rows = []
@@ -337,8 +342,6 @@ class RunLogWriter:
     def write_temperatures(self, sensor: str, t: np.ndarray, celsius: np.ndarray,
                            variance: np.ndarray | None = None) -> None:
         """Readings of one thermometer: t (n,) s since the start, celsius (n,) °C."""
-        import foxglove
-
         t = np.atleast_1d(np.asarray(t, float))
         celsius = np.atleast_1d(np.asarray(celsius, float))
         if sensor not in self._temperature:
@@ -361,8 +364,6 @@ class RunLogWriter:
     def event(self, t: float, kind: str, message: str = "", *, level: str = "info",
               step: str | None = None) -> None:
         """A log line on /events: ``KIND: message``, name = the step (or ``fondue``)."""
-        from foxglove.messages import Log, LogLevel
-
         if level not in _LEVELS:
             raise ValueError(f"level must be one of {_LEVELS}")
         ns = self._ns(t)
@@ -411,8 +412,6 @@ class RunLogWriter:
         """
         if self._closed:
             return self.path if rename else self.partial
-        import json
-
         self.event(self._t_last, "run_finished" if ended == "closed" else "run_aborted",
                    "log closed" if ended == "closed" else ended,
                    level="info" if ended == "closed" else "error")
@@ -449,14 +448,10 @@ class RunLogWriter:
 
 
 def _stamp(ns: int):
-    from foxglove.messages import Timestamp
-
     return Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
 def _vec(v):
-    from foxglove.messages import Vector3
-
     return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
@@ -466,20 +461,14 @@ def _quat(q_wxyz):
 
 
 def _quat_xyzw(r):
-    from foxglove.messages import Quaternion
-
     return Quaternion(x=float(r[0]), y=float(r[1]), z=float(r[2]), w=float(r[3]))
 
 
 def _pose(p, q_wxyz):
-    from foxglove.messages import Pose
-
     return Pose(position=_vec(p), orientation=_quat(q_wxyz))
 
 
 def _pose_xyzw(p, r):
-    from foxglove.messages import Pose
-
     return Pose(position=_vec(p), orientation=_quat_xyzw(r))
 
 
@@ -488,16 +477,6 @@ _GREY = dict(r=0.6, g=0.6, b=0.65, a=0.6)
 
 def _object_entity(obj, ts):
     """A scene object as a Foxglove SceneEntity (frame ``world``); no shape: a 2 cm marker."""
-    from foxglove.messages import (
-        Color,
-        CubePrimitive,
-        CylinderPrimitive,
-        KeyValuePair,
-        SceneEntity,
-        SpherePrimitive,
-        Vector3,
-    )
-
     shape = obj.shape or {}
     kind = shape.get("type")
     pose = _pose(obj.position, obj.orientation)
@@ -522,8 +501,6 @@ def _object_entity(obj, ts):
 
 
 def _path_entity(entity_id: str, points: np.ndarray, ts):
-    from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity
-
     line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=_pose([0, 0, 0], quat.IDENTITY),
                          thickness=0.004, scale_invariant=False,
                          points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points],

@@ -19,7 +19,7 @@ ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
 
 
 def plot_plan(plan: Plan, path: str) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -149,8 +149,6 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
 
 def _object_3d(ax, obj: m.SceneObject) -> None:
     """A scene object's shape as a grey wireframe, and its name."""
-    from fondue_cli.geometry import quaternion as quat
-
     shape = obj.shape or {}
     R = quat.to_matrix(obj.orientation)
     kind = shape.get("type")

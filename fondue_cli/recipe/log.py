@@ -45,6 +45,7 @@ class RecipeLog:
 
     def __init__(self, path: str | Path, recipe, task: m.Task, info: dict, background: bool = True) -> None:
         Writer: type[BackgroundLogWriter] | type[RunLogWriter]
+        # lazy: the writer (foxglove, mcap), ~60 ms, for a recipe run with --log only
         if background:
             from fondue_cli.logs.background import BackgroundLogWriter as Writer
         else:

@@ -9,7 +9,7 @@ from fondue_cli.logs.record import TRACK
 
 
 def plot_recipe(result, report: dict, path: str) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -16,6 +16,9 @@ import math
 
 import numpy as np
 
+from fondue_cli.recipe.report import build_recipe_report
+from fondue_cli.recipe.runner import RecipeRunner
+from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.task.scene import ObjectSpec, Scene
 
 
@@ -117,10 +120,6 @@ def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> 
 
 def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress=None) -> dict:
     """Run ``recipe`` on ``n`` perturbed scenes; the JSON-able sweep report."""
-    from fondue_cli.recipe.report import build_recipe_report
-    from fondue_cli.recipe.runner import RecipeRunner
-    from fondue_cli.recipe.world import RecipeWorld
-
     runs = []
     for i in range(n):
         scene, what = perturb(recipe.scene, seed + i)

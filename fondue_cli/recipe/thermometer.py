@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+from fondue_cli.sensors.probe import Probe
 from fondue_cli.sensors.thermal import PotThermalModel
 
 
@@ -33,8 +34,6 @@ class SerialThermometer:
     name = "serial"
 
     def __init__(self, port: str) -> None:
-        from fondue_cli.sensors.probe import Probe
-
         self.probe = Probe(port)
         self.probe.open()
         self.reads = 0
@@ -53,7 +52,7 @@ class FirmwareThermometer(SerialThermometer):
     name = "firmware"
 
     def __init__(self, pot: PotThermalModel) -> None:
-        from fondue_cli.sensors.simprobe import SimProbe, build
+        from fondue_cli.sensors.simprobe import SimProbe, build  # lazy: ~20-50 ms, for this thermometer only
 
         self.pot = pot
         self.sim = SimProbe(build(), temperature=pot.temperature)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fondue_cli.backends.base import Contact
+from fondue_cli.backends.base import Contact, RobotState
 from fondue_cli.backends.sim import (
     ARM_JOINTS,
     FINGER_JOINTS,
@@ -39,8 +39,8 @@ from fondue_cli.backends.sim import (
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.recipe import thermometer as th
 from fondue_cli.robot import panda
-from fondue_cli.sensors.thermal import PotThermalModel
-from fondue_cli.task.scene import Scene
+from fondue_cli.sensors.thermal import Content, PotThermalModel
+from fondue_cli.task.scene import Scene, world_objects
 
 GRASP_POSITION_TOLERANCE = 0.02  # m
 GRASP_ANGLE_TOLERANCE = math.radians(15.0)
@@ -76,8 +76,6 @@ class RecipeWorld(SimBackend):
 
     def __init__(self, scene: Scene, env: dict[str, float], dt: float = 1e-3, gui: bool = False,
                  model_error: float = 0.0, seed: int = 0) -> None:
-        from fondue_cli.task.scene import world_objects
-
         self.scene = scene
         specs = [ArmSpec(name, p, q) for name, (p, q) in scene.bases.items()]
         objs = [o for n, o in world_objects(scene).items() if "." not in n]
@@ -396,7 +394,6 @@ class RecipeWorld(SimBackend):
 def snapshot(world: RecipeWorld) -> dict:
     """Everything needed to resume a recipe in a fresh world (JSON-able)."""
     arms = {}
-    from fondue_cli.backends.base import RobotState
 
     st = RobotState()
     for i, name in enumerate(world.arm_names):
@@ -417,8 +414,6 @@ def snapshot(world: RecipeWorld) -> dict:
 
 def restore(world: RecipeWorld, snap: dict) -> None:
     """Put a fresh world into the state of :func:`snapshot`."""
-    from fondue_cli.sensors.thermal import Content
-
     for i, name in enumerate(world.arm_names):
         a = snap["arms"][name]
         world.reset(i, np.array(a["q"], float))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
+from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.errors import FondueError
 from fondue_cli.logs.run_sink import McapSink
 from fondue_cli.task import model as tm
@@ -33,7 +34,7 @@ def run_file(task_file: str, *, backend: str = "sim", controller: str | None = N
     task = load_task(task_file)
     info = {"backend": backend, "controller": controller, "model_error": model_error}
     if backend == "franka":
-        from .robots import parse_robots, run_on_robots
+        from .robots import parse_robots, run_on_robots  # lazy: the franka backend, ~25 ms, for --robot only
 
         addresses = parse_robots(robots, tuple(task.arms), {n: a.address for n, a in task.arms.items()})
         info["robots"] = ", ".join(f"{k}={v}" for k, v in addresses.items())
@@ -59,8 +60,6 @@ def run_in_sim(task: tm.Task, controller: str | None = None, *, gui: bool = Fals
                model_error: float = 0.0, seed: int = 0, sink: McapSink | None = None,
                log_file: str | None = None) -> FinishedRun:
     """The task on simulated Pandas (the task's objects in the world); the result and report."""
-    from fondue_cli.backends.sim import ArmSpec, SimBackend
-
     specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
@@ -80,7 +79,7 @@ def finish(done: FinishedRun, sink: McapSink | None, *, log_file: str | None = N
     if sink is not None:
         report["log"] = str(sink.finish(report))
     if plot_file:
-        from fondue_cli.logs.plot import plot_run
+        from fondue_cli.logs.plot import plot_run  # lazy: the log readers (mcap, protobuf), ~60 ms, for --plot only
 
         plot_run(result.record, result.plan, plot_file)
     echo(format_summary(report))

@@ -8,12 +8,22 @@ torques are gravity plus M q̈ of the model, so every channel holds the numbers 
 
 from __future__ import annotations
 
+import argparse
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs.background import BackgroundLogWriter
 from fondue_cli.logs.samples import ArmSamples, SampleChunk
+from fondue_cli.logs.writer import RunLogWriter
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.robot import panda
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.task.load import load_task
+from fondue_cli.tracking.joint_path import start_configuration
 
 GAIN = 20.0  # 1/s, the IK's feedback on the pose error
 
@@ -44,10 +54,6 @@ def _part(x: np.ndarray | None, sl: slice) -> np.ndarray | None:
 
 def synthetic_run(plan) -> SyntheticRun:
     """Track ``plan`` kinematically (see the module docstring); a few tenths of a second per arm."""
-    from fondue_cli.robot import panda
-    from fondue_cli.robot.model import PandaModel
-    from fondue_cli.tracking.joint_path import start_configuration
-
     arms = {}
     t = None
     rng = np.random.default_rng(0)
@@ -94,13 +100,6 @@ def main(argv: list[str] | None = None) -> int:
     ``--background`` writes in a writer process. Prints ``writer PID`` (background) and
     ``fed N`` (samples handed to the writer so far) after every chunk, flushed.
     """
-    import argparse
-    import time
-    from pathlib import Path
-
-    from fondue_cli.planning.plan import plan_task
-    from fondue_cli.task.load import load_task
-
     ap = argparse.ArgumentParser(prog="python -m fondue_cli.run.synthetic")
     ap.add_argument("log")
     ap.add_argument("--task", default=str(Path(__file__).resolve().parents[2] / "tasks" / "two-arms-meet.yaml"))
@@ -113,13 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     plan = plan_task(task)
     run = synthetic_run(plan)
     if args.background:
-        from fondue_cli.logs.background import BackgroundLogWriter
-
         w = BackgroundLogWriter(args.log, task, plan, info={"backend": "synthetic"})
         print(f"writer {w.pid}", flush=True)
     else:
-        from fondue_cli.logs.writer import RunLogWriter
-
         w = RunLogWriter(args.log, task, plan, info={"backend": "synthetic"})
     n = len(run)
     period = float(run.t[-1]) + plan.task.dt

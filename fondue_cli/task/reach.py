@@ -12,13 +12,14 @@ import numpy as np
 
 from fondue_cli.errors import Diagnostics
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.robot.panda import READY_Q
+from fondue_cli.robot.reach import check_pose
 from fondue_cli.task import model as m
 
 
 @lru_cache(maxsize=16)
 def _model(base_p: tuple[float, ...], base_q: tuple[float, ...]):
-    from fondue_cli.robot.model import PandaModel
-
     return PandaModel(base=(np.array(base_p), quat.to_matrix(np.array(base_q))))
 
 
@@ -29,16 +30,12 @@ def arm_model(base_position: np.ndarray, base_orientation: np.ndarray):
 
 def home_pose(base_position: np.ndarray, base_orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool pose (position, [w,x,y,z]) of the ready configuration, in the world frame."""
-    from fondue_cli.robot.panda import READY_Q
-
     p, R = arm_model(base_position, base_orientation).tool_pose(READY_Q)
     return p, quat.from_matrix(R)
 
 
 def check_reach(arms: dict[str, m.Arm], constraints: list[m.Constraint], diags: Diagnostics) -> None:
     """Report start, goal and point constraints that the arm cannot reach."""
-    from fondue_cli.robot.reach import check_pose
-
     for arm in arms.values():
         model = arm_model(arm.base_position, arm.base_orientation)
         for label, pose in (("start", arm.start), ("goal", arm.goal)):

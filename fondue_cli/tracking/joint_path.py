@@ -19,8 +19,9 @@ import numpy as np
 import pinocchio as pin
 
 from fondue_cli.backends.base import TORQUE, Command, RobotState
+from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
-from fondue_cli.robot.reach import solve_ik
+from fondue_cli.robot.reach import ik_seeds, solve_ik
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -36,9 +37,6 @@ def start_configuration(model: PandaModel, position: np.ndarray, rotation: np.nd
     closest to ``seed``. Returns ``(q, position_error, rotation_error)``; the errors are above
     ``tol`` only when the pose cannot be reached within the joint limits.
     """
-    from fondue_cli.robot import panda
-    from fondue_cli.robot.reach import ik_seeds
-
     lim = model.limits
     seed = np.asarray(seed, float)
     seeds = [seed, np.array(panda.READY_Q)] + ik_seeds(model, position, 16)

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import pybullet as pb
 
 from fondue_cli.backends.base import TORQUE, VELOCITY, Command, RobotState
 from fondue_cli.backends.sim import ArmSpec, SimBackend
@@ -312,8 +313,6 @@ class ArmBody:
 
     def contact_force(self, sim: SimBackend) -> float:
         """The largest normal force (N) of a contact of this arm with anything (0 if none)."""
-        import pybullet as pb
-
         body = sim.arms[self.index].body
         best = 0.0
         for c in pb.getContactPoints(bodyA=body, physicsClientId=sim.cid):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import socket
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,8 +140,6 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
             except (TimeoutError, ConnectionResetError, OSError):
                 raise HandshakeError("model", f"the robot at {address} did not send its model (URDF) "
                                      f"within {timeout:g} s") from None
-            import xml.etree.ElementTree as ET
-
             try:
                 root = ET.fromstring(body[1:].decode("utf-8", "replace"))
                 result.joints = [j.get("name", "") for j in root.iter("joint")]

@@ -24,8 +24,10 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from fondue_cli.robot import panda
+from fondue_cli.robot.model import build_arm_model
 
 #: libfranka's name of the flange frame (``franka::RobotModel::kLastLinkName``).
 FLANGE = "link8"
@@ -97,10 +99,6 @@ def end_effector_load() -> Load:
     fondue's reduced model has them merged into joint 7's body; this takes joint 7's inertia
     and removes ``panda_link7``'s own (from the URDF), then moves it to the flange frame.
     """
-    import pinocchio as pin
-
-    from fondue_cli.robot.model import build_arm_model
-
     model = build_arm_model()
     j7 = model.getJointId(panda.JOINT_NAMES[-1])
     root = ET.parse(panda.urdf_path()).getroot()
@@ -119,10 +117,6 @@ def end_effector_load() -> Load:
 @functools.lru_cache(maxsize=1)
 def flange_to_tool() -> np.ndarray:
     """F_T_EE (4×4): fondue's tool frame (between the fingertips) in the flange frame."""
-    import pinocchio as pin
-
-    from fondue_cli.robot.model import build_arm_model
-
     model = build_arm_model()
     data = model.createData()
     q = np.array(panda.READY_Q)
