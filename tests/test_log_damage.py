@@ -20,10 +20,11 @@ def log(tmp_path_factory):
 @pytest.fixture(scope="module")
 def layout(log):
     """The log's chunks (offset, length, messages from their message indexes) and total."""
+    import io
+
     from mcap.data_stream import ReadDataStream
     from mcap.reader import make_reader
     from mcap.records import MessageIndex
-    import io
 
     data = log.read_bytes()
     with open(log, "rb") as f:

@@ -21,6 +21,7 @@ from typing import Any
 import click
 import numpy as np
 
+from fondue_cli import __version__
 from fondue_cli.errors import FondueError
 from fondue_cli.exceptions import HandshakeError
 from fondue_cli.output.atomic import write_text
@@ -35,12 +36,11 @@ def _item(name: str, status: str, detail: str) -> dict[str, str]:
 def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
     """The computer: versions, real-time kernel and limits (``required``: a robot on the network
     with real-time scheduling enforced; else a missing real-time kernel is only a warning)."""
-    from fondue_cli import __version__
-
     env: dict[str, Any] = {"fondue": __version__, "python": platform.python_version(),
                            "kernel": f"{platform.system()} {platform.release()}"}
     checks = []
     try:
+        # lazy and optional: the franka extra
         import pylibfranka
 
         env["pylibfranka"] = pylibfranka.__version__
@@ -48,7 +48,7 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
         env["pylibfranka"] = None
         checks.append(_item("pylibfranka", FAIL, "not installed: pip install 'fondue-cli[franka]'"))
         return env, checks
-    from fondue_cli.backends.fci import protocol as P
+    from fondue_cli.backends.fci import protocol as P  # lazy: backends/ loads PyBullet, ~25 ms
 
     env["fci_protocol"] = P.VERSION
     rt_kernel = Path("/sys/kernel/realtime").is_file() and \
@@ -73,8 +73,9 @@ def _environment(required: bool) -> tuple[dict[str, Any], list[dict[str, str]]]:
 
 def _robot_section(name: str, address: str, realtime: str, recover: bool, motion: bool,
                    ) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    from fondue_cli.backends.fci.client import probe
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.fci import protocol as P
+    from fondue_cli.backends.fci.client import probe
     from fondue_cli.robot import panda
 
     out: dict[str, Any] = {"name": name, "address": address}
@@ -154,6 +155,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
 
 def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
     from fondue_cli.backends.franka import RobotFault
     from fondue_cli.robot import panda
@@ -222,7 +224,8 @@ def _markdown(report: dict[str, Any]) -> str:
         lines += ["", f"## {r['name']} ({r['address']})", ""]
         st = r.get("state") or {}
         if st:
-            lines.append(f"- robot mode: {st.get('robot_mode')}; errors: {', '.join(st.get('errors') or []) or 'none'}; "
+            lines.append(f"- robot mode: {st.get('robot_mode')}; "
+                         f"errors: {', '.join(st.get('errors') or []) or 'none'}; "
                          f"last motion errors: {', '.join(st.get('last_motion_errors') or []) or 'none'}")
             lines.append(f"- q (rad): {', '.join(f'{x:.4f}' for x in st.get('q', []))}")
             lines.append(f"- margins to the joint limits (rad): "
@@ -254,6 +257,7 @@ def check(backend: str, robots: tuple[str, ...], realtime: str, recover: bool, n
     The tiny motion turns joint 7 (the flange) by 0.05 rad and back in one second; keep the
     robot's surroundings clear and the user stop at hand.
     """
+    # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.franka import is_loopback
 
     parsed = []

@@ -3,8 +3,8 @@
 :class:`BackgroundLogWriter` has the methods of :class:`~fondue_cli.logs.writer.RunLogWriter`;
 each call is put on an in-memory queue (O(1), no pickling in the caller's thread) and a
 feeder thread sends it, pickled, through a pipe to a writer process
-(``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd compression thus happen on another
-core and never hold the control loop's GIL.
+(``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd
+compression thus happen on another core and never hold the control loop's GIL.
 
 * The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
 * If the run's process dies without closing the log (SIGKILL, a crash), the writer
@@ -29,6 +29,7 @@ import threading
 from pathlib import Path
 
 from fondue_cli.errors import FondueError
+from fondue_cli.logs.meta import command_line
 
 _STOP = None
 _READY = b"R"
@@ -38,8 +39,7 @@ class BackgroundLogWriter:
     """A :class:`RunLogWriter` in a child process; same constructor arguments and methods."""
 
     def __init__(self, path: str | os.PathLike, task, plan=None, **kwargs):
-        from fondue_cli.logs.meta import command_line
-        from fondue_cli.logs.writer import partial_path
+        from fondue_cli.logs.writer import partial_path  # lazy: the writer (foxglove, ~60 ms) runs in the child
 
         kwargs.setdefault("command_line", command_line())
         self.path = Path(path)
@@ -47,6 +47,7 @@ class BackgroundLogWriter:
         # A program of its own (not multiprocessing): no re-import of the caller's __main__.
         self._proc = subprocess.Popen([sys.executable, "-m", "fondue_cli.logs.background"],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        assert self._proc.stdin is not None and self._proc.stdout is not None  # both piped
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
         #: samples whose write_samples call is wholly in the pipe: the writer process receives
@@ -77,6 +78,7 @@ class BackgroundLogWriter:
     def _feed(self) -> None:
         while True:
             item = self._queue.get()
+            assert self._proc.stdin is not None
             if item is _STOP:
                 try:
                     self._proc.stdin.close()
@@ -131,6 +133,7 @@ class BackgroundLogWriter:
         self._queue.put(_STOP)
         self._feeder.join(timeout)
         result = None
+        assert self._proc.stdout is not None
         try:
             out = self._proc.stdout.read()
             self._proc.wait(timeout)
@@ -145,7 +148,7 @@ class BackgroundLogWriter:
             raise FondueError(f"the log {self.path} could not be written: {why}", exit_code=1)
         return Path(result[1])
 
-    def __enter__(self) -> "BackgroundLogWriter":
+    def __enter__(self) -> BackgroundLogWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -175,9 +178,9 @@ def _recv(stream):
 def _serve(inp, out) -> int:
     """The writer process: apply every call to a RunLogWriter until close or the pipe's end."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from fondue_cli.logs.writer import RunLogWriter
+    from fondue_cli.logs.writer import RunLogWriter  # lazy: in the writer process only (~60 ms)
 
-    writer = None
+    writer: RunLogWriter | None = None
     result = ("error", "no log was opened")
     try:
         while True:
@@ -193,7 +196,7 @@ def _serve(inp, out) -> int:
                 writer = RunLogWriter(*args, **kw)
                 out.write(_READY)
                 out.flush()
-            elif name == "close":
+            elif name == "close" and writer is not None:
                 result = ("ok", str(writer.close(**kw)))
                 break
             else:

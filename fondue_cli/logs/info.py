@@ -28,6 +28,10 @@ import os
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.records import AttachmentIndex, Channel, Metadata, MetadataIndex, Schema, Statistics
 
 from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.logs import channels as ch
@@ -48,7 +52,7 @@ def check_file(path: str | os.PathLike) -> Path:
     """The path of an existing, readable file that starts like an MCAP, else FondueError."""
     p = Path(path)
     if not p.exists():
-        from fondue_cli.logs.writer import partial_path
+        from fondue_cli.logs.writer import partial_path  # lazy: the writer brings Pinocchio, ~0.5 s
 
         hint = "check the path; logs are written by `fondue run --log FILE.mcap` and `fondue plan -o FILE.mcap`"
         if partial_path(p).exists():
@@ -85,7 +89,7 @@ def read_info(path: str | os.PathLike, verify: bool = False) -> LogInfo:
                             "of the data", profile, truncated=False, damaged=[bad])
             try:
                 info = _from_summary(f, p, size, profile)
-            except Exception as err:  # noqa: BLE001 - a summary without a CRC that does not parse
+            except Exception as err:
                 bad = Damage("summary", _footer(f, size)[0], 0, f"it does not parse: {type(err).__name__}")
                 return scan(p, "its summary section is damaged; what follows is from a scan of the data",
                             profile, truncated=False, damaged=[bad])
@@ -134,7 +138,7 @@ def summary_index(path: str | os.PathLike) -> Index | None:
         try:
             f.seek(0)
             summary = make_reader(f).get_summary()
-        except Exception:  # noqa: BLE001 - a summary written without a CRC that does not parse
+        except Exception:
             return None
     if summary is None:
         return None
@@ -230,10 +234,7 @@ def _records(data: bytes):
 
 
 def _parse(opcode: int, body: bytes):
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import AttachmentIndex, Channel, Metadata, MetadataIndex, Schema, Statistics
-
-    cls = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA: Metadata,
+    cls: Any = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA: Metadata,
            OP_METADATA_INDEX: MetadataIndex, OP_ATTACHMENT_INDEX: AttachmentIndex}[opcode]
     return cls.read(ReadDataStream(io.BytesIO(body)))
 

@@ -3,7 +3,8 @@
 Reads records in file order (:func:`fondue_cli.logs.recover.iter_records`), so it works on
 complete, truncated and damaged logs alike: a chunk that fails its CRC is left out (the
 summary's schemas and channels, when it has an intact one, still decode the chunks after
-it), and a channel whose messages do not decode is left out rather than ending the read. ROS 2 JointState / Temperature messages of one layout are
+it), and a channel whose messages do not decode is left out rather than ending the read. ROS 2 JointState /
+Temperature messages of one layout are
 decoded in one vectorised step (:class:`~fondue_cli.logs.cdr.CdrTemplate` built from the
 first message, which ``mcap_ros2`` decodes); Foxglove protobuf messages are decoded with
 the schema stored in the file (``mcap_protobuf``).
@@ -114,7 +115,7 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
             timing_out: list = []
             _decode_channel(c, schemas.get(c.schema_id), items, start_ns, factory, arm_of, temps, objects,
                             events, timing_out)
-        except Exception as err:  # noqa: BLE001 - a channel whose messages do not decode is left out
+        except Exception as err:
             rec.damaged.append(_undecodable(c.topic, err))
             continue
         if timing_out:

@@ -209,13 +209,13 @@ def iter_records(path: str | Path, rec: Recovery, validate_crcs: bool = True, in
                 if opcode == OP_CHUNK:
                     try:
                         chunk = _parse(opcode, body)
-                    except Exception as err:  # noqa: BLE001 - any parse error of damaged bytes
+                    except Exception as err:
                         last_chunk = Damage("chunk", pos, 9 + length, f"its header does not parse: {_why(err)}")
                         rec.damaged.append(last_chunk)
                     else:
                         try:
                             inner = _chunk_records(chunk, validate_crcs, contents)
-                        except Exception as err:  # noqa: BLE001 - zstd, lz4, CRC, struct errors
+                        except Exception as err:
                             last_chunk = Damage("chunk", pos, 9 + length, _why(err), chunk.message_start_time,
                                                 chunk.message_end_time, 0)
                             rec.damaged.append(last_chunk)
@@ -232,7 +232,7 @@ def iter_records(path: str | Path, rec: Recovery, validate_crcs: bool = True, in
                         try:
                             mi = _parse(opcode, body)
                             last_chunk.messages = (last_chunk.messages or 0) + len(mi.records)
-                        except Exception:  # noqa: BLE001 - a damaged index only loses the count
+                        except Exception:
                             pass
                 elif opcode in (OP_HEADER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA, OP_ATTACHMENT):
                     last_chunk = None
@@ -243,7 +243,7 @@ def iter_records(path: str | Path, rec: Recovery, validate_crcs: bool = True, in
                             if crc and zlib.crc32(body[:-4]) != crc:
                                 raise ValueError(f"CRC mismatch (stored {crc:08x}, computed "
                                                  f"{zlib.crc32(body[:-4]):08x})")
-                    except Exception as err:  # noqa: BLE001 - any parse error of damaged bytes
+                    except Exception as err:
                         rec.damaged.append(Damage("record", pos, 9 + length,
                                                   f"a {_NAMES[opcode]} record that does not parse: {_why(err)}"))
                     else:
@@ -289,7 +289,7 @@ def _indexed_messages(mm, chunk_index) -> int | None:
         for offset in chunk_index.message_index_offsets.values():
             (length,) = struct.unpack_from("<Q", mm, offset + 1)
             n += len(MessageIndex.read(ReadDataStream(io.BytesIO(mm[offset + 9:offset + 9 + length]))).records)
-    except Exception:  # noqa: BLE001 - an index in a damaged region: the count is unknown
+    except Exception:
         return None
     return n
 
@@ -312,7 +312,7 @@ def _resync(mm, pos: int, end: int, index: Index | None, validate_crcs: bool) ->
             continue
         try:
             _chunk_records(_parse(OP_CHUNK, mm[start + 9:start + 9 + length]), validate_crcs, False)
-        except Exception:  # noqa: BLE001 - not a chunk after all
+        except Exception:
             continue
         return start
     return None
@@ -422,7 +422,7 @@ def _events(chans: dict[int, _Channel], schemas: dict, start_ns: int | None) -> 
         for data in c.data:
             try:
                 m = decoder(data)
-            except Exception:  # noqa: BLE001 - a payload that does not decode is left out
+            except Exception:
                 continue
             ns = m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
             kind, _, text = m.message.partition(": ")

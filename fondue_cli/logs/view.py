@@ -106,7 +106,7 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
             added = _extras(rec, data)
             try:
                 rec.flush(timeout_sec=120.0 if rrd is not None else 20.0)
-            except Exception as err:  # noqa: BLE001 - rerun's timeout and connection errors
+            except Exception as err:
                 raise FondueError([Diagnostic(f"the recording did not reach the Rerun viewer: {err}",
                                               hint="is the viewer still open? --rrd OUT.rrd writes a file "
                                               "instead")], exit_code=1) from None

@@ -20,7 +20,7 @@ ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
 
 
 def plot_plan(plan: Plan, path: str) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -140,7 +140,7 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
         a, b = [j for j in range(3) if j != i]
         A, B = np.meshgrid(np.linspace(lo[a], hi[a], 2), np.linspace(lo[b], hi[b], 2))
         C = (c.offset - n[a] * A - n[b] * B) / n[i]
-        grid = [None, None, None]
+        grid: list[np.ndarray | None] = [None, None, None]
         grid[a], grid[b], grid[i] = A, B, C
         ax.plot_surface(*grid, color="tab:gray", alpha=0.15)
     elif isinstance(c, m.Box) and (c.position_min is not None or c.position_max is not None):
@@ -153,8 +153,6 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
 
 def _object_3d(ax, obj: m.SceneObject) -> None:
     """A scene object's shape as a grey wireframe, and its name."""
-    from fondue_cli.geometry import quaternion as quat
-
     shape = obj.shape or {}
     R = quat.to_matrix(obj.orientation)
     kind = shape.get("type")

@@ -89,7 +89,7 @@ class Compiler:
     def _S(self, arm: str, s: np.ndarray, quantity: str) -> sp.csr_matrix:
         return sample_rows(self.L, self.tl, self.index[arm], s, quantity)
 
-    def _block(self, item: Item, sense: str, C: sp.spmatrix, b: np.ndarray, t: np.ndarray) -> Block:
+    def _block(self, item: Item, sense: str, C: sp.spmatrix, b: np.ndarray, t: np.ndarray | float) -> Block:
         C = sp.csr_matrix(C)
         b = np.asarray(b, float).reshape(-1)
         t = np.broadcast_to(np.asarray(t, float), b.shape).copy()
@@ -262,7 +262,7 @@ def _orthonormal_complement(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, e2
 
 
-def separation_rows(comp: "Compiler", c: m.Separation, pa: np.ndarray, pb: np.ndarray) -> Block:
+def separation_rows(comp: Compiler, c: m.Separation, pa: np.ndarray, pb: np.ndarray) -> Block:
     """Tangent half-spaces n_s . (p_a,s - p_b,s) >= distance at every sample of the window.
 
     n_s is the unit vector from b's tool to a's at the current plan's samples (pa, pb:

@@ -82,7 +82,7 @@ class Plan:
     solver: SolverReport
     cost: float  # control_weight * sum ||u_k||^2 over arms
     seconds: float  # wall time of plan_task
-    orientation: dict[str, "ori.ArmOrientation"] = None  # per arm, with steps and seconds
+    orientation: dict[str, ori.ArmOrientation] | None = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
 
@@ -105,9 +105,9 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
     rotations = _hand_rotations(task, orientations)
     groups: list[GroupPlan] = []
-    for arms in arm_groups(task):
+    for group in arm_groups(task):
         try:
-            groups.append(plan_group(task, arms, form, rotations))
+            groups.append(plan_group(task, group, form, rotations))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:
@@ -160,7 +160,7 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
                 orientations, orientation, o_cost)
 
 
-def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"]) -> dict[str, np.ndarray]:
+def _hand_rotations(task: m.Task, orientations: dict[str, ori.ArmOrientation]) -> dict[str, np.ndarray]:
     """R_s (N, 3, 3) at the control samples of the arms that a keep_out on a hand point
     needs (the orientation is planned first: it does not depend on the position)."""
     need = {c.arm for c in task.constraints if isinstance(c, m.KeepOut) and c.on_hand}
@@ -171,7 +171,7 @@ def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"])
 
 
 def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
-             orientations: dict[str, "ori.ArmOrientation"],
+             orientations: dict[str, ori.ArmOrientation],
              rotations: dict[str, np.ndarray] | None = None) -> list[ItemReport]:
     by_key: dict[tuple, ItemReport] = {}
     for g in groups:
@@ -206,7 +206,7 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
 ORIENTATION_TOLERANCE = 1e-6  # rad: an orientation target holds within this
 
 
-def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> dict:
+def _boundary_orientation(task: m.Task, key: tuple, o: ori.ArmOrientation) -> dict:
     """Orientation errors (rad) of a start or goal, folded into its residual."""
     kind, name = key
     arm = task.arms[name]
@@ -215,6 +215,7 @@ def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> 
     else:
         q_target = arm.goal.orientation if arm.goal.orientation is not None else arm.planned_start.orientation
         k = task.K - 1
+    assert q_target is not None  # a start has an orientation (the given one, or home's)
     return {"orientation_error_rad": ori.via_error(o.q, k, q_target)}
 
 

@@ -10,7 +10,7 @@ from fondue_cli.output.atomic import atomic_path
 
 
 def plot_recipe(result, report: dict, path: str) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -8,12 +8,22 @@ torques are gravity plus M q̈ of the model, so every channel holds the numbers 
 
 from __future__ import annotations
 
+import argparse
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.logs.background import BackgroundLogWriter
 from fondue_cli.logs.samples import ArmSamples, SampleChunk
+from fondue_cli.logs.writer import RunLogWriter
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.robot import panda
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.task.load import load_task
+from fondue_cli.tracking.joint_path import start_configuration
 
 GAIN = 20.0  # 1/s, the IK's feedback on the pose error
 
@@ -32,18 +42,18 @@ class SyntheticRun:
         """Samples [start, stop) as a chunk, times shifted by ``t_offset`` s."""
         sl = slice(start, stop)
         arms = {name: ArmSamples(a.q[sl], a.dq[sl], a.tau[sl], a.position[sl], a.orientation[sl],
-                                 a.target_position[sl], a.target_orientation[sl], a.position_error[sl],
-                                 a.orientation_error[sl], a.control_us[sl], None)
+                                 a.target_position[sl], a.target_orientation[sl], _part(a.position_error, sl),
+                                 _part(a.orientation_error, sl), _part(a.control_us, sl), None)
                 for name, a in self.arms.items()}
         return SampleChunk(self.t[sl] + t_offset, arms)
 
 
+def _part(x: np.ndarray | None, sl: slice) -> np.ndarray | None:
+    return None if x is None else x[sl]
+
+
 def synthetic_run(plan) -> SyntheticRun:
     """Track ``plan`` kinematically (see the module docstring); a few tenths of a second per arm."""
-    from fondue_cli.robot import panda
-    from fondue_cli.robot.model import PandaModel
-    from fondue_cli.tracking.joint_path import start_configuration
-
     arms = {}
     t = None
     rng = np.random.default_rng(0)
@@ -58,7 +68,7 @@ def synthetic_run(plan) -> SyntheticRun:
         q, _, _ = start_configuration(model, s.position[0], R_ref[0], np.array(panda.READY_Q))
         Q = np.zeros((n, 7))
         P = np.zeros((n, 3))
-        O = np.zeros((n, 4))
+        O = np.zeros((n, 4))  # noqa: E741 - orientations, beside Q and P
         for k in range(n):
             p, R = model.tool_pose(q)
             Q[k], P[k], O[k] = q, p, quat.from_matrix(R)
@@ -73,11 +83,12 @@ def synthetic_run(plan) -> SyntheticRun:
         for k in range(0, n):
             model.update(Q[k], dQ[k])
             tau[k] = model.mass_matrix() @ ddQ[k] + model.nonlinear_effects()
-        O = quat.make_continuous(O)
+        O = quat.make_continuous(O)  # noqa: E741
         pe = np.linalg.norm(s.position - P, axis=1)
         oe = np.asarray(quat.angle_between(s.orientation, O))
         control_us = 40.0 + 5.0 * rng.standard_normal(n).clip(-3, 3)
-        arms[name] = ArmSamples(Q, dQ, tau, P, O, s.position.copy(), s.orientation.copy(), pe, oe, control_us)
+        arms[name] = ArmSamples(Q, dQ, tau, P, O, s.position.copy(), s.orientation.copy(), pe, oe,  # type: ignore[arg-type]
+                                control_us)  # (np.gradient of one axis is one array; numpy's stubs say a tuple)
     return SyntheticRun(np.asarray(t, float), arms)
 
 
@@ -89,13 +100,6 @@ def main(argv: list[str] | None = None) -> int:
     ``--background`` writes in a writer process. Prints ``writer PID`` (background) and
     ``fed N`` (samples handed to the writer so far) after every chunk, flushed.
     """
-    import argparse
-    import time
-    from pathlib import Path
-
-    from fondue_cli.planning.plan import plan_task
-    from fondue_cli.task.load import load_task
-
     ap = argparse.ArgumentParser(prog="python -m fondue_cli.run.synthetic")
     ap.add_argument("log")
     ap.add_argument("--task", default=str(Path(__file__).resolve().parents[2] / "tasks" / "two-arms-meet.yaml"))
@@ -108,12 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     plan = plan_task(task)
     run = synthetic_run(plan)
     if args.background:
-        from fondue_cli.logs.background import BackgroundLogWriter as Writer
-    else:
-        from fondue_cli.logs.writer import RunLogWriter as Writer
-    w = Writer(args.log, task, plan, info={"backend": "synthetic"})
-    if args.background:
+        w = BackgroundLogWriter(args.log, task, plan, info={"backend": "synthetic"})
         print(f"writer {w.pid}", flush=True)
+    else:
+        w = RunLogWriter(args.log, task, plan, info={"backend": "synthetic"})
     n = len(run)
     period = float(run.t[-1]) + plan.task.dt
     fed = 0

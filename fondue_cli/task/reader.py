@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import difflib
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
 from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq
-
 
 #: No number of a task, recipe or scene is larger: ±1e9 (of any unit) keeps squares and
 #: products of the planner's rows far from overflow; lengths are bounded more tightly by

@@ -152,7 +152,8 @@ class _RecipeBuilder:
             return None
         v = top.get("fondue").value if isinstance(top.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION or isinstance(v, bool):
-            r.error(f"unsupported format version {v!r}", top.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", top.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
         name = r.string(top.get("recipe"), "recipe")
         params = self._parameters(top.get("parameters"))
         self.scene = self._scene(top.get("scene"))

@@ -125,7 +125,8 @@ def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Sc
     if "fondue" in sm:
         v = sm.get("fondue").value if isinstance(sm.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION:
-            r.error(f"unsupported format version {v!r}", sm.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", sm.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
     name = r.string(sm.get("scene"), "scene") if "scene" in sm else Path(file).stem
     table = _table(r, sm.get("table")) if "table" in sm else None
     bases = _bases(r, sm.get("arms"))

@@ -25,9 +25,10 @@ error at the byte that is not), and :func:`parse_yaml` enforces the reader's lim
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 
@@ -262,7 +263,7 @@ class _Converter:
             return False, None
         try:
             return True, self.loader.construct_object(node)
-        except Exception:  # noqa: BLE001 - PyYAML's constructors on any text: KeyError, ValueError, ...
+        except Exception:
             what = _SCALAR_TAGS[node.tag]
             text = node.value if len(node.value) <= 40 else node.value[:37] + "..."
             self.diags.error(f"{text!r} cannot be read as {what} ({_short(node.tag)})", mark,

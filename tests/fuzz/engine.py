@@ -76,7 +76,7 @@ def cli(*args: str) -> tuple[int | None, str, str, BaseException | None]:
             code = exc.code if isinstance(exc.code, int) else 1
         except Hang:
             raise
-        except BaseException as exc:  # noqa: BLE001 - anything out of the CLI breaks the contract
+        except BaseException as exc:
             escaped = exc
     return code, out.getvalue(), err.getvalue(), escaped
 
@@ -254,7 +254,7 @@ def run_damaged_log(d: DamagedLog, work: Path, plot: bool = False, view: bool = 
             else:
                 try:
                     o.recovered = _messages(fixed)
-                except Exception as err_:  # noqa: BLE001 - the repaired log must read
+                except Exception as err_:
                     problems.append(f"the repaired log does not read: {err_}")
                 m = re.search(r"(\d+) intact messages of channels defined only in a damaged chunk", out)
                 o.orphans = int(m.group(1)) if m else 0

@@ -127,7 +127,8 @@ def extreme_number(data: bytes, rng: random.Random) -> Mutation:
         return swap_type(data, rng)
     m = _pick(rng, spots)
     new = _pick(rng, EXTREME)
-    return data[:m.start()] + new + data[m.end():], f"number {m.group().decode()} at byte {m.start()} -> {new[:24].decode()}"
+    what = f"number {m.group().decode()} at byte {m.start()} -> {new[:24].decode()}"
+    return data[:m.start()] + new + data[m.end():], what
 
 
 def _in_comment(data: bytes, at: int) -> bool:
@@ -181,7 +182,8 @@ def nest(data: bytes, rng: random.Random) -> Mutation:
 
 
 def expression(data: bytes, rng: random.Random) -> Mutation:
-    spots = list(re.finditer(rb'(until|check): "([^"]*)"', data)) + list(re.finditer(rb"(wine_ml|cheese_g): ([^,}\n]+)", data))
+    spots = list(re.finditer(rb'(until|check): "([^"]*)"', data))
+    spots += list(re.finditer(rb"(wine_ml|cheese_g): ([^,}\n]+)", data))
     if not spots:
         return swap_type(data, rng)
     m = _pick(rng, spots)
