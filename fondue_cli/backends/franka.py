@@ -55,6 +55,9 @@ from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 
 from .base import TORQUE, VELOCITY, BackendFault, Command, Contact, Discretization, RobotState
+from .fci.client import HandshakeError, probe
+from .fci.protocol import VERSION
+from .fci.watchdog import Watchdog, robot_sockets, tcp_state
 
 _clock = time.perf_counter
 
@@ -90,7 +93,7 @@ class RobotFault(BackendFault):
 
 def _pylibfranka():
     try:
-        import pylibfranka
+        import pylibfranka  # lazy and optional: the franka extra
     except ImportError:
         raise FondueError("the franka backend needs pylibfranka: pip install 'fondue-cli[franka]' "
                           "(pylibfranka 0.21.3, libfranka's Python binding)", exit_code=1) from None
@@ -217,8 +220,6 @@ class FrankaBackend:
         self._compute = np.zeros((self._cap, n), np.float64)
         self._cycle = np.zeros(self._cap, np.float64)
         self._limits()
-        from .fci.watchdog import Watchdog
-
         self._wd = Watchdog()
         try:
             self._connect(probe_timeout)
@@ -239,8 +240,6 @@ class FrankaBackend:
         self.q_hi = np.asarray(panda.Q_MAX, float) - margin
 
     def _connect(self, probe_timeout: float) -> None:
-        from .fci.client import HandshakeError, probe
-
         fr = _pylibfranka()
         rt = fr.RealtimeConfig.kEnforce if self.realtime == "enforce" else fr.RealtimeConfig.kIgnore
         for a in self.arms:
@@ -251,8 +250,6 @@ class FrankaBackend:
                 raise FondueError(f"{who}: {e.message}", exit_code=1) from None
             a.server_version = p.server_version
             if not p.compatible:
-                from .fci.protocol import VERSION
-
                 raise FondueError(
                     f"{who}: the robot speaks FCI protocol version {p.server_version}, this "
                     f"pylibfranka {fr.__version__} speaks {VERSION}: install the libfranka version "
@@ -289,7 +286,7 @@ class FrankaBackend:
         self._wd.arm(a.slot, timeout)
         try:
             return fn(*args)
-        except Exception as e:  # noqa: BLE001 - pylibfranka's exceptions, turned into messages
+        except Exception as e:  # pylibfranka's exceptions, turned into messages
             raise self._fault(a, e, what, timeout) from None
         finally:
             self._wd.disarm(a.slot)
@@ -391,7 +388,7 @@ class FrankaBackend:
         wd.arm(a.slot, TIMEOUT_CYCLE)
         try:
             st, period = a.ctrl.readOnce()
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise self._fault(a, e, "waiting for the next state", TIMEOUT_CYCLE) from None
         finally:
             wd.disarm(a.slot)
@@ -423,7 +420,7 @@ class FrankaBackend:
         wd.arm(a.slot, TIMEOUT_CYCLE)
         try:
             a.ctrl.writeOnce(a.command)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise self._fault(a, e, "sending a command", TIMEOUT_CYCLE) from None
         finally:
             wd.disarm(a.slot)
@@ -586,7 +583,7 @@ class FrankaBackend:
             try:
                 a.ctrl = None  # an unfinished motion is cancelled here (StopMove)
                 a.robot = None
-            except Exception:  # noqa: BLE001 - nothing more to do with a dead connection
+            except Exception:  # nothing more to do with a dead connection
                 pass
             finally:
                 self._wd.disarm(a.slot)
@@ -596,7 +593,7 @@ class FrankaBackend:
         try:
             if not self._closed:
                 self.close()
-        except Exception:  # noqa: BLE001
+        except Exception:
             pass
 
     # ------------------------------------------------------------------ helpers
@@ -684,7 +681,7 @@ class FrankaBackend:
         try:
             st = a.robot.read_once()
             return _reflex_errors(str(st.last_motion_errors))
-        except Exception:  # noqa: BLE001 - only a better message was at stake
+        except Exception:  # only a better message was at stake
             return []
         finally:
             self._wd.disarm(a.slot)
@@ -766,14 +763,10 @@ def _peer_closed(fd: int) -> bool:
     """Whether the robot closed the TCP connection first (libfranka may close its side later)."""
     if fd < 0:
         return False
-    from .fci.watchdog import tcp_state
-
     return tcp_state(fd) in ("CLOSE_WAIT", "LAST_ACK", "CLOSING")
 
 
 def _tcp_fds(address: str) -> list[int]:
-    from .fci.watchdog import robot_sockets
-
     try:
         ip = socket.gethostbyname(address)
     except OSError:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -9,12 +10,14 @@ from pathlib import Path
 import click
 
 from fondue_cli.errors import FondueError
+from fondue_cli.output.atomic import write_text
 
 
 def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
                log_file: str | None, plot_file: str | None, report_file: str | None,
                from_step: int, resume: str | None, thermometer: str = "model") -> None:
     """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
+    # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
     from fondue_cli.recipe.log import RecipeLog
     from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
     from fondue_cli.recipe.runner import RecipeRunner, _placeholder_task
@@ -57,12 +60,10 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             try:
                 restore(world, json.loads(Path(resume).read_text()))
             except (OSError, ValueError, KeyError) as err:
-                raise FondueError(f"--resume {resume}: cannot read the saved state ({err})", exit_code=2)
+                raise FondueError(f"--resume {resume}: cannot read the saved state ({err})", exit_code=2) from None
         log = None
         if log_file:
             task = _placeholder_task(recipe)
-            import dataclasses
-
             task = dataclasses.replace(task, objects=world_objects(recipe.scene), text=recipe.text, file=recipe.file)
             log = RecipeLog(log_file, recipe, task, info={"backend": "sim", "controller": controller,
                                                           "model_error": model_error, "recipe": recipe.name})
@@ -75,15 +76,16 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
         state_file = None
         if not result.ok:
             state_file = Path(f"{recipe.name}.resume.json")
-            state_file.write_text(json.dumps(snapshot(world)))
+            write_text(state_file, json.dumps(snapshot(world)))
     click.echo(format_recipe_summary(report))
     if plot_file:
+        # lazy: matplotlib, ~0.6 s, for --plot only
         from fondue_cli.recipe.plot import plot_recipe
 
         plot_recipe(result, report, plot_file)
         click.echo(f"  wrote {plot_file}")
     if report_file:
-        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")
+        write_text(report_file, json.dumps(report, indent=2) + "\n")
     if not result.ok:
         failed = next((s for s in reversed(result.steps) if not s.ok), None)
         idx = next((i for i, s in enumerate(recipe.steps) if failed and s.path == failed.path.split(".")[0]), 0)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 
+from fondue_cli.output.atomic import write_text
 from fondue_cli.task.model import CONTROLLERS
 
 
@@ -20,6 +20,7 @@ from fondue_cli.task.model import CONTROLLERS
 def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_file: str | None) -> None:
     """Run RECIPE, unedited, on N seeded perturbations of its scene: objects moved on the
     table, a bigger pot, a taller bottle. Prints each outcome and the success rate."""
+    # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
     from fondue_cli.recipe.sweep import sweep as run_sweep
     from fondue_cli.task.recipe import load_recipe
 
@@ -36,4 +37,4 @@ def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_fi
     for reason, count in report["failures"].items():
         click.echo(f"  {count} failed at {reason}")
     if report_file:
-        Path(report_file).write_text(json.dumps(report, indent=2) + "\n")
+        write_text(report_file, json.dumps(report, indent=2) + "\n")

@@ -82,11 +82,11 @@ class Sink(Protocol):
 
     every: int
 
-    def write(self, record: "RunRecord", start: int, stop: int) -> None: ...
+    def write(self, record: RunRecord, start: int, stop: int) -> None: ...
 
-    def event(self, record: "RunRecord", event: Event) -> None: ...
+    def event(self, record: RunRecord, event: Event) -> None: ...
 
-    def close(self, record: "RunRecord") -> None: ...
+    def close(self, record: RunRecord) -> None: ...
 
 
 @dataclass
@@ -118,4 +118,7 @@ class RunRecord:
         meta = dict(self.meta, dt=self.dt,
                     events=[e.__dict__ for e in self.events])
         data["meta"] = np.array(json.dumps(meta, default=str))
-        np.savez_compressed(path, **data)
+        from fondue_cli.output.atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **data)

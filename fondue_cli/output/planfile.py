@@ -12,7 +12,9 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.planning.joints import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
@@ -26,7 +28,7 @@ def _finite(x: float | None) -> float | None:
 
 
 def item_json(r: ItemReport) -> dict:
-    d = {
+    d: dict[str, Any] = {
         "type": r.type,
         "t": _finite(r.t),
         "residual": float(r.residual),
@@ -133,9 +135,6 @@ def collision_json(c) -> dict:
 
 def write_plan(plan: Plan, path: str | Path, knots: bool = False) -> None:
     """Write the plan file (atomically: a partial file never replaces a good one)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
         json.dump(plan_dict(plan, knots), f, separators=(",", ":"))
         f.write("\n")
-    tmp.replace(path)

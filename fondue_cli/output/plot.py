@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.output.atomic import atomic_path
 from fondue_cli.planning.plan import Plan
 from fondue_cli.task import model as m
 
@@ -19,7 +20,7 @@ ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
 
 
 def plot_plan(plan: Plan, path: str) -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -93,8 +94,11 @@ def plot_plan(plan: Plan, path: str) -> None:
     fig.suptitle(f"{task.name}: {task.duration:g} s, {task.system}, knots every "
                  f"{task.knot_dt * 1e3:g} ms — {sv.status}, {sv.seconds * 1e3:.1f} ms, {ok}",
                  fontsize=12)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 8, length: float = 0.05) -> None:
@@ -136,7 +140,7 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
         a, b = [j for j in range(3) if j != i]
         A, B = np.meshgrid(np.linspace(lo[a], hi[a], 2), np.linspace(lo[b], hi[b], 2))
         C = (c.offset - n[a] * A - n[b] * B) / n[i]
-        grid = [None, None, None]
+        grid: list[np.ndarray | None] = [None, None, None]
         grid[a], grid[b], grid[i] = A, B, C
         ax.plot_surface(*grid, color="tab:gray", alpha=0.15)
     elif isinstance(c, m.Box) and (c.position_min is not None or c.position_max is not None):
@@ -149,8 +153,6 @@ def _constraint_3d(ax, plan: Plan, c: m.Constraint) -> None:
 
 def _object_3d(ax, obj: m.SceneObject) -> None:
     """A scene object's shape as a grey wireframe, and its name."""
-    from fondue_cli.geometry import quaternion as quat
-
     shape = obj.shape or {}
     R = quat.to_matrix(obj.orientation)
     kind = shape.get("type")

@@ -69,6 +69,8 @@ def problem_of(task: m.Task, arm: m.Arm) -> OrientationProblem:
     w_goal = arm.goal.angular_velocity
     vias = tuple(sorted((c.k, c.orientation) for c in task.constraints
                         if isinstance(c, m.OrientationVia) and c.arm == arm.name))
+    # a start is a whole state (the given one, or home's), so is the goal's orientation
+    assert start.orientation is not None and start.angular_velocity is not None and q_goal is not None
     return OrientationProblem(task.order, task.knot_dt, task.K, start.orientation,
                               start.angular_velocity, q_goal, w_goal, vias)
 
@@ -92,7 +94,7 @@ def plan_sqp(p: OrientationProblem, q_init: np.ndarray | None = None) -> ArmOrie
     t0 = time.perf_counter()
     q = initial_guess(p) if q_init is None else np.array(q_init, float)
     system = LinearisedSystem(p)
-    for step in range(1, MAX_STEPS + 1):
+    for step in range(1, MAX_STEPS + 1):  # noqa: B007 - the steps taken are returned
         d, w, a = system.solve(q)
         q = quat.multiply(quat.from_rotvec(d), q)
         q /= np.linalg.norm(q, axis=1, keepdims=True)

@@ -90,7 +90,7 @@ class Plan:
     solver: SolverReport
     cost: float  # control_weight * sum ||u_k||^2 over arms
     seconds: float  # wall time of plan_task
-    orientation: dict[str, "ori.ArmOrientation"] = None  # per arm, with steps and seconds
+    orientation: dict[str, ori.ArmOrientation] | None = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
     joints: dict[str, JointTrajectory] | None = None  # per arm (None: a Cartesian plan only)
@@ -356,7 +356,7 @@ def _nearest_item(task: m.Task, arm: str, t: float) -> tuple[str, m.Mark | None]
     return label, mark
 
 
-def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"]) -> dict[str, np.ndarray]:
+def _hand_rotations(task: m.Task, orientations: dict[str, ori.ArmOrientation]) -> dict[str, np.ndarray]:
     """R_s (N, 3, 3) at the control samples of the arms that a keep_out on a hand point
     needs (the orientation is planned first: it does not depend on the position)."""
     need = {c.arm for c in task.constraints if isinstance(c, m.KeepOut) and c.on_hand}
@@ -367,7 +367,7 @@ def _hand_rotations(task: m.Task, orientations: dict[str, "ori.ArmOrientation"])
 
 
 def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
-             orientations: dict[str, "ori.ArmOrientation"],
+             orientations: dict[str, ori.ArmOrientation],
              rotations: dict[str, np.ndarray] | None = None) -> list[ItemReport]:
     by_key: dict[tuple, ItemReport] = {}
     for g in groups:
@@ -402,7 +402,7 @@ def _reports(task: m.Task, groups: list[GroupPlan], arms: dict[str, ArmPlan],
 ORIENTATION_TOLERANCE = 1e-6  # rad: an orientation target holds within this
 
 
-def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> dict:
+def _boundary_orientation(task: m.Task, key: tuple, o: ori.ArmOrientation) -> dict:
     """Orientation errors (rad) of a start or goal, folded into its residual."""
     kind, name = key
     arm = task.arms[name]
@@ -411,6 +411,7 @@ def _boundary_orientation(task: m.Task, key: tuple, o: "ori.ArmOrientation") -> 
     else:
         q_target = arm.goal.orientation if arm.goal.orientation is not None else arm.planned_start.orientation
         k = task.K - 1
+    assert q_target is not None  # a start has an orientation (the given one, or home's)
     return {"orientation_error_rad": ori.via_error(o.q, k, q_target)}
 
 

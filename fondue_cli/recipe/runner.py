@@ -12,16 +12,17 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from fondue_cli.backends.base import RobotState, Stop
 from fondue_cli.errors import Diagnostics, FondueError
+from fondue_cli.exceptions import ExpressionError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import Event
-from fondue_cli.planning.plan import plan_task
+from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import arm_models, run_plan
@@ -102,7 +103,7 @@ class RecipeRunner:
         return out
 
     def _note_temperature(self) -> None:
-        for sname, pot in self.world.state.pots.items():
+        for _sname, pot in self.world.state.pots.items():
             self.result.temperatures.append((self.world.time, pot.temperature))
             break
 
@@ -128,7 +129,10 @@ class RecipeRunner:
             label = f"{step.path} {step.name}"
             if self.log is not None:
                 self.log.step_started(t0, label)
-            ok, reason, run = self._run(step)
+            try:
+                ok, reason, run = self._run(step)
+            except ExpressionError as err:  # a condition with no value now (division by zero, ...)
+                ok, reason, run = False, str(err), None
             res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run)
             self.result.steps.append(res)
             self._note_temperature()
@@ -177,7 +181,7 @@ class RecipeRunner:
             plan = self._plans.get(key)
             if plan is None:
                 scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
-                plan = self._plans[key] = plan_task(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
+                plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
         except FondueError as err:
             return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None

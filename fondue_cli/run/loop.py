@@ -34,7 +34,8 @@ from fondue_cli.backends.base import TORQUE, Backend, BackendFault, Command, Con
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import APPROACH, HOLD, SETTLE, TRACK, ArmRecord, RunRecord, Sink
-from fondue_cli.planning.plan import Plan, plan_task
+from fondue_cli.planning.plan import Plan
+from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.model_error import perturb_inertias
 from fondue_cli.task import model as tm
@@ -413,7 +414,7 @@ def run_task(task: tm.Task, backend: Backend, controller: str | None = None, *,
         poses[name] = models[name].tool_pose(states[i].q)
     here = {name for name, arm in task.arms.items() if arm.start is None}  # they start where they are
     task = with_current_starts(task, poses)
-    plan = plan_task(task, joints=whole_arm,
+    plan = feasible_plan(task, joints=whole_arm,  # the verdict of `fondue plan`
                      starts={name: states[i].q.copy() for i, name in enumerate(backend.arm_names)},
                      fixed_starts=here)
     if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first

@@ -22,19 +22,20 @@ expression's names are known, every gripper names an arm and an object of the sc
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.errors import Diagnostics, FondueError, Mark
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
@@ -118,20 +119,15 @@ class Recipe:
 def is_recipe(path: str | Path) -> bool:
     """Whether a YAML file is a recipe (it has a top-level ``recipe:`` key)."""
     try:
-        head = Path(path).read_text(encoding="utf-8")
-    except OSError:
+        head = read_source(path)
+    except FondueError:  # unreadable: loading it as a task reports why
         return False
     return any(line.startswith("recipe:") for line in head.splitlines())
 
 
 def load_recipe(path: str | Path, check_reach: bool = True) -> Recipe:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FondueError([Diagnostic(f"no such file: {path}", None, "check the path")])
-    except (OSError, UnicodeDecodeError) as err:
-        raise FondueError([Diagnostic(f"cannot read {path}: {err}", None, None)])
+    text = read_source(path)
     diags = Diagnostics(str(path))
     recipe = _RecipeBuilder(Reader(diags), str(path), text).build(parse_yaml(text, str(path)), check_reach)
     diags.raise_if_any()
@@ -156,7 +152,8 @@ class _RecipeBuilder:
             return None
         v = top.get("fondue").value if isinstance(top.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION or isinstance(v, bool):
-            r.error(f"unsupported format version {v!r}", top.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", top.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
         name = r.string(top.get("recipe"), "recipe")
         params = self._parameters(top.get("parameters"))
         self.scene = self._scene(top.get("scene"))
@@ -170,6 +167,14 @@ class _RecipeBuilder:
                         r.error(f"objects.{obj.name}.contents.{cname} = '{e}' reads '{n}', which is not "
                                 "a parameter of the recipe", obj.mark,
                                 f"add it under `parameters:` (known: {', '.join(params) or 'none'})")
+                    if e.names <= set(params):  # known now: evaluated as the kitchen will
+                        try:
+                            e.evaluate(params)
+                        except ex.ExpressionError as err:
+                            where = e.mark or obj.mark
+                            r.error(f"objects.{obj.name}.contents.{cname}: {err}",
+                                    Mark(where.file, where.line, where.column + err.column - 1)
+                                    if where else None)
         defaults = {k: top.get(k) for k in ("dt", "system", "planner", "tracking") if k in top}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
@@ -190,14 +195,18 @@ class _RecipeBuilder:
     def _scene(self, node: YNode | None) -> Scene | None:
         if isinstance(node, YScalar) and isinstance(node.value, str):
             path = self.dir / node.value
+            if not path.exists():
+                self.r.error(f"the scene file {node.value} does not exist (looked for {path})", node,
+                             "scene paths are relative to the recipe's folder")
+                return None
+            if not path.is_file():
+                self.r.error(f"the scene {node.value} is not a file (looked for {path})", node,
+                             "name the scene's YAML file, e.g. scenes/fonduebot.yaml")
+                return None
             try:
                 return load_scene(path)
             except FondueError as err:
-                if not path.exists():
-                    self.r.error(f"the scene file {node.value} does not exist (looked for {path})", node,
-                                 "scene paths are relative to the recipe's folder")
-                else:
-                    self.r.diags.extend(err.diagnostics)
+                self.r.diags.extend(err.diagnostics)
                 return None
         return read_scene(node, self.file, self.r, "scene")
 
@@ -258,13 +267,16 @@ class _RecipeBuilder:
         if rel is None:
             return None
         path = self.dir / rel
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError:
+        if not path.is_file():
             self.r.error(f"{what}: no such task file {rel} (looked for {path})", node,
                          "task paths are relative to the recipe's folder")
             return None
-        root = parse_yaml(text, str(path))
+        try:
+            text = read_source(path)
+            root = parse_yaml(text, str(path))
+        except FondueError as err:  # the task file's own mistakes, at their places in it
+            self.r.diags.extend(err.diagnostics)
+            return None
         if isinstance(root, YMap) and "fondue" in root.entries:
             root = YMap(root.mark, {k: v for k, v in root.entries.items() if k != "fondue"}, root.key_marks)
         arms = tuple(root.get("arms").keys()) if isinstance(root, YMap) and isinstance(root.get("arms"), YMap) else ()
@@ -334,11 +346,13 @@ class _RecipeBuilder:
             r.error(f"{what} must be a condition such as `pot_temperature >= 73`", node)
             return None
         try:
-            e = ex.parse(node.value, "condition")
+            e = dataclasses.replace(ex.parse(node.value, "condition"), mark=node.mark)
         except ex.ExpressionError as err:
             r.error(f"{what}: {err}", Mark(node.mark.file, node.mark.line, node.mark.column + err.column - 1))
             return None
-        unknown = sorted(e.names - self.names)
+        # without a scene (it could not be read: reported once, at `scene:`) its names are
+        # unknown, and every condition reading one would only repeat that
+        unknown = sorted(e.names - self.names) if self.scene is not None else []
         for n in unknown:
             close = difflib.get_close_matches(n, sorted(self.names), n=1)
             r.error(f"{what} reads '{n}', which neither the parameters nor the scene define", node,

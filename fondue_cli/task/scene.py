@@ -24,19 +24,20 @@ Poses may be written ``relative_to`` an object or one of its frames (``wine_bott
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from fondue_cli.errors import Diagnostic, Diagnostics, FondueError, Mark
+from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION
 from fondue_cli.task.poses import read_orientation, read_shape
 from fondue_cli.task.reader import Reader
-from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml
+from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 CONTENTS = ("wine_ml", "cheese_g")  # what pours from one object into another
 
@@ -108,11 +109,7 @@ def world_objects(scene: Scene, poses: dict[str, tuple[np.ndarray, np.ndarray]] 
 
 def load_scene(path: str | Path) -> Scene:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise FondueError([Diagnostic(f"cannot read the scene {path}: {err.strerror or err}", None,
-                                      "check the path (relative paths are from the recipe's folder)")])
+    text = read_source(path, "the scene")
     diags = Diagnostics(str(path))
     scene = read_scene(parse_yaml(text, str(path)), str(path), Reader(diags))
     diags.raise_if_any()
@@ -128,7 +125,8 @@ def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Sc
     if "fondue" in sm:
         v = sm.get("fondue").value if isinstance(sm.get("fondue"), YScalar) else None
         if v != FORMAT_VERSION:
-            r.error(f"unsupported format version {v!r}", sm.get("fondue"), f"this fondue reads `fondue: {FORMAT_VERSION}`")
+            r.error(f"unsupported format version {v!r}", sm.get("fondue"),
+                    f"this fondue reads `fondue: {FORMAT_VERSION}`")
     name = r.string(sm.get("scene"), "scene") if "scene" in sm else Path(file).stem
     table = _table(r, sm.get("table")) if "table" in sm else None
     bases = _bases(r, sm.get("arms"))
@@ -181,7 +179,7 @@ def _expression(r: Reader, node: YNode, what: str, want: str = "number") -> ex.E
         r.error(f"{what} must be a number or an expression such as `70 * persons`", node)
         return None
     try:
-        return ex.parse(node.value, want)
+        return dataclasses.replace(ex.parse(node.value, want), mark=node.mark)
     except ex.ExpressionError as err:
         mark = node.mark
         r.error(f"{what}: {err}", Mark(mark.file, mark.line, mark.column + err.column - 1))

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import pybullet as pb
 
 from fondue_cli.backends.base import TORQUE, VELOCITY, Command, RobotState
 from fondue_cli.backends.sim import ArmSpec, SimBackend
@@ -121,8 +122,8 @@ class ArmBody:
         self.success = 1.0
         self._record = np.zeros(1, P.ROBOT_STATE)
         # writable views of the record's fields (arrays: the field; scalars: a (1,) array)
-        self._v = {name: self._record[name][0] if P.ROBOT_STATE.fields[name][0].shape
-                   else self._record[name] for name in P.ROBOT_STATE.names}
+        self._v = {name: self._record[name][0] if P.ROBOT_STATE[name].shape
+                   else self._record[name] for name in P.ROBOT_STATE.names or ()}
         self._static_fields()
 
     # ------------------------------------------------------------------ configuration
@@ -312,8 +313,6 @@ class ArmBody:
 
     def contact_force(self, sim: SimBackend) -> float:
         """The largest normal force (N) of a contact of this arm with anything (0 if none)."""
-        import pybullet as pb
-
         body = sim.arms[self.index].body
         best = 0.0
         for c in pb.getContactPoints(bodyA=body, physicsClientId=sim.cid):

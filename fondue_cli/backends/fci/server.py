@@ -43,8 +43,8 @@ import selectors
 import socket
 import struct
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -69,7 +69,7 @@ class Fault:
     arg: str = ""
 
     @classmethod
-    def parse(cls, text: str) -> "Fault":
+    def parse(cls, text: str) -> Fault:
         t = text.strip()
         for kind in ("silent", "drop-tcp"):
             if t == kind or t.startswith(kind + "@"):
@@ -147,7 +147,7 @@ class FCIServer:
     """
 
     def __init__(self, world: World, addresses: list[str], clock: str = "lockstep",
-                 faults: list[Fault] = (), lockstep_timeout: float = 0.5,
+                 faults: Sequence[Fault] = (), lockstep_timeout: float = 0.5,
                  log: Callable[[str], None] = print) -> None:
         if clock not in ("lockstep", "wall"):
             raise ValueError(clock)
@@ -251,8 +251,8 @@ class FCIServer:
 
     def _gating(self) -> list[int]:
         """The arms whose client is in its command loop (they pace the lockstep clock)."""
-        return [l.index for l in self.links
-                if l.commanding and self.world.arms[l.index].moving and l.conn is not None]
+        return [link.index for link in self.links
+                if link.commanding and self.world.arms[link.index].moving and link.conn is not None]
 
     # ------------------------------------------------------------------ one tick
 
@@ -303,7 +303,7 @@ class FCIServer:
                 link.message_id = self.tick_id
             rec = body.fill_state(link.message_id, link.success_rate())
             try:
-                link.udp.sendto(rec, link.client_udp)
+                link.udp.sendto(rec, link.client_udp)  # type: ignore[call-overload]  # numpy declares ndarray a Buffer from Python 3.12 on
             except OSError:
                 pass
             link.last_sent_id = link.message_id
@@ -607,8 +607,8 @@ class FCIServer:
 
     def stats(self) -> dict:
         return {"ticks": self.tick_id, "overruns": self.overruns,
-                "arms": [{"address": l.address, "commands": l.commands, "lost": l.lost}
-                         for l in self.links]}
+                "arms": [{"address": link.address, "commands": link.commands, "lost": link.lost}
+                         for link in self.links]}
 
     def close(self) -> None:
         for link in self.links:
