@@ -33,18 +33,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-import fondue_cli  # noqa: E402,F401  (first: its one BLAS thread before numpy loads)
+import coal
+import numpy as np
+import pinocchio as pin
 
-import coal  # noqa: E402
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
-
-from fondue_cli.geometry import quaternion as quat  # noqa: E402
-from fondue_cli.planning.plan import plan_task  # noqa: E402
-from fondue_cli.robot import panda  # noqa: E402
-from fondue_cli.robot.collision import CollisionModel, Obstacle  # noqa: E402
-from fondue_cli.robot.model import PandaModel  # noqa: E402
-from fondue_cli.task.load import load_task_text  # noqa: E402
+import fondue_cli  # noqa: F401  (first: its one BLAS thread before numpy loads)
+from fondue_cli.geometry import quaternion as quat
+from fondue_cli.planning.plan import plan_task
+from fondue_cli.robot import panda
+from fondue_cli.robot.collision import CollisionModel, Obstacle
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.task.load import load_task_text
 
 I = np.array([1.0, 0.0, 0.0, 0.0])
 OBJECTS = [

@@ -16,6 +16,16 @@ from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.exceptions import PlanFailed, PlanInfeasible
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning import orientation as ori
+from fondue_cli.planning.clearance import (
+    SceneClearance,
+    between_samples,
+    object_clearances,
+    scene_model,
+    task_clearance,
+)
+from fondue_cli.planning.constraints import HandRow
+from fondue_cli.planning.hand_clearance import WITH_LINK6, clearance_rows, hand_rotations
+from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints, roll_out
 from fondue_cli.planning.position import GroupPlan, arm_groups, plan_group, timeline
 from fondue_cli.planning.report import (
     ItemReport,
@@ -26,12 +36,6 @@ from fondue_cli.planning.report import (
     separation_details,
 )
 from fondue_cli.planning.samples import Timeline
-from fondue_cli.planning.clearance import SceneClearance, between_samples, object_clearances, scene_model, \
-    task_clearance
-from fondue_cli.planning.constraints import HandRow
-from fondue_cli.planning.hand_clearance import WITH_LINK6, clearance_rows, hand_rotations
-from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints, \
-    roll_out
 from fondue_cli.planning.upsample import knot_velocity, upsample
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.panda import READY_Q

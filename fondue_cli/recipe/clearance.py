@@ -28,8 +28,8 @@ from fondue_cli.planning.clearance import SceneClearance, object_clearances, tas
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.robot.collision import CollisionModel, Held, Obstacle
 from fondue_cli.robot.model import PandaModel
-from fondue_cli.task import model as m
 from fondue_cli.robot.reach import solve_ik
+from fondue_cli.task import model as m
 
 #: How much closer than where it touches a touching pair may come within the step (m).
 SETTLE = 3e-3
