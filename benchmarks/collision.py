@@ -45,11 +45,11 @@ from fondue_cli.robot.collision import CollisionModel, Obstacle
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task.load import load_task_text
 
-I = np.array([1.0, 0.0, 0.0, 0.0])
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 OBJECTS = [
-    Obstacle("vase", np.array([0.42, 0.0, 0.18]), I, {"type": "cylinder", "radius": 0.04, "height": 0.36}),
-    Obstacle("ball", np.array([0.50, 0.62, 0.20]), I, {"type": "sphere", "radius": 0.05}),
-    Obstacle("crate", np.array([0.52, -0.62, 0.125]), I, {"type": "box", "size": [0.16, 0.16, 0.25]}),
+    Obstacle("vase", np.array([0.42, 0.0, 0.18]), IDENTITY, {"type": "cylinder", "radius": 0.04, "height": 0.36}),
+    Obstacle("ball", np.array([0.50, 0.62, 0.20]), IDENTITY, {"type": "sphere", "radius": 0.05}),
+    Obstacle("crate", np.array([0.52, -0.62, 0.125]), IDENTITY, {"type": "box", "size": [0.16, 0.16, 0.25]}),
 ]
 STRIDE = 25  # per-configuration methods: every 25th sample
 

@@ -35,7 +35,7 @@ from fondue_cli.robot.distance import (
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.self_collision import ADJACENT, MARGIN, NEVER_CLOSE, clearances
 
-I = np.array([1.0, 0.0, 0.0, 0.0])
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 TOL = 1e-9
 
 
@@ -197,7 +197,8 @@ def test_segment_cylinder_apart_matches_the_closed_form_for_points_and_a_search_
     P = rng.uniform(-0.4, 0.4, (n, 3))
     Q = P + rng.normal(size=(n, 3)) * 0.15
     Q[:200] = P[:200]
-    assert np.abs(point_cylinder(P.T, r, h) - [point_cylinder_reference(x, a, b) for x, a, b in zip(P, r, h)]).max() < TOL
+    reference = [point_cylinder_reference(x, a, b) for x, a, b in zip(P, r, h)]
+    assert np.abs(point_cylinder(P.T, r, h) - reference).max() < TOL
     sd = segment_cylinder(P.T, Q.T, r, h)
     for i in range(n):
         if sd[i] > 0:
@@ -244,9 +245,11 @@ def test_spheres_boxes_cylinders_and_the_table_against_closed_forms():
     rng = np.random.default_rng(6)
     R_box, R_cyl = rotation(rng), rotation(rng)
     objects = [
-        Obstacle("ball", np.array([0.45, 0.1, 0.45]), I, {"type": "sphere", "radius": 0.05}),
-        Obstacle("crate", np.array([0.5, -0.2, 0.3]), quat.from_matrix(R_box), {"type": "box", "size": [0.1, 0.16, 0.3]}),
-        Obstacle("vase", np.array([0.3, 0.35, 0.25]), quat.from_matrix(R_cyl), {"type": "cylinder", "radius": 0.05, "height": 0.3}),
+        Obstacle("ball", np.array([0.45, 0.1, 0.45]), IDENTITY, {"type": "sphere", "radius": 0.05}),
+        Obstacle("crate", np.array([0.5, -0.2, 0.3]), quat.from_matrix(R_box),
+                 {"type": "box", "size": [0.1, 0.16, 0.3]}),
+        Obstacle("vase", np.array([0.3, 0.35, 0.25]), quat.from_matrix(R_cyl),
+                 {"type": "cylinder", "radius": 0.05, "height": 0.3}),
     ]
     cm = CollisionModel({"a": arm}, objects, table=Table(-0.02))
     half = np.array([0.05, 0.08, 0.15])
@@ -285,8 +288,8 @@ def test_spheres_boxes_cylinders_and_the_table_against_closed_forms():
 def test_a_held_object_moves_with_the_hand():
     arms = two_arms()
     offset = np.array([0.0, 0.02, 0.05])  # the ball's centre in the tool frame
-    held = Held("right", "ball", {"type": "sphere", "radius": 0.04}, offset, I)
-    post = Obstacle("post", np.array([0.45, 0.0, 0.2]), I, {"type": "cylinder", "radius": 0.03, "height": 0.4})
+    held = Held("right", "ball", {"type": "sphere", "radius": 0.04}, offset, IDENTITY)
+    post = Obstacle("post", np.array([0.45, 0.0, 0.2]), IDENTITY, {"type": "cylinder", "radius": 0.03, "height": 0.4})
     cm = CollisionModel(arms, [post], held=[held])
     rng = np.random.default_rng(7)
     k_post = pair_index(cm, "held 'ball' (arm 'right')", "object 'post'")
@@ -307,7 +310,8 @@ def test_held_grasped_computes_the_pose_in_the_tool_frame():
     arm = PandaModel()
     q = panda.READY_Q
     p, R = arm.tool_pose(q)
-    bottle = Obstacle("bottle", p + np.array([0.0, 0.0, -0.03]), quat.from_matrix(R), {"type": "cylinder", "radius": 0.03, "height": 0.2})
+    bottle = Obstacle("bottle", p + np.array([0.0, 0.0, -0.03]), quat.from_matrix(R),
+                      {"type": "cylinder", "radius": 0.03, "height": 0.2})
     held = Held.grasped("a", bottle, (p, R))
     assert np.allclose(held.position, R.T @ np.array([0.0, 0.0, -0.03]))
     cm = CollisionModel({"a": arm}, held=[held], table=0.0)
@@ -322,7 +326,7 @@ def test_held_grasped_computes_the_pose_in_the_tool_frame():
 
 def test_closest_gives_witness_points_and_the_normal():
     arms = two_arms()
-    crate = Obstacle("crate", np.array([0.4, 0.0, 0.3]), I, {"type": "box", "size": [0.1, 0.1, 0.1]})
+    crate = Obstacle("crate", np.array([0.4, 0.0, 0.3]), IDENTITY, {"type": "box", "size": [0.1, 0.1, 0.1]})
     cm = CollisionModel(arms, [crate], table=0.0)
     rng = np.random.default_rng(8)
     for _ in range(20):
@@ -340,10 +344,12 @@ def test_closest_gives_witness_points_and_the_normal():
 
 def test_checked_and_excluded_pairs_partition_every_pair_with_their_reasons():
     arms = two_arms()
-    objects = [Obstacle("caquelon", np.array([0.55, 0.0, 0.09]), I, {"type": "cylinder", "radius": 0.1, "height": 0.1},
-                        parts=(({"type": "box", "size": [0.03, 0.12, 0.02]}, np.array([0.0, 0.15, 0.03]), I),)),
-               Obstacle("bottle", np.array([0.58, -0.33, 0.09]), I, {"type": "cylinder", "radius": 0.03, "height": 0.18})]
-    held = [Held("right", "spatula", {"type": "box", "size": [0.015, 0.03, 0.2]}, np.zeros(3), I)]
+    objects = [Obstacle("caquelon", np.array([0.55, 0.0, 0.09]), IDENTITY,
+                        {"type": "cylinder", "radius": 0.1, "height": 0.1},
+                        parts=(({"type": "box", "size": [0.03, 0.12, 0.02]}, np.array([0.0, 0.15, 0.03]), IDENTITY),)),
+               Obstacle("bottle", np.array([0.58, -0.33, 0.09]), IDENTITY,
+                        {"type": "cylinder", "radius": 0.03, "height": 0.18})]
+    held = [Held("right", "spatula", {"type": "box", "size": [0.015, 0.03, 0.2]}, np.zeros(3), IDENTITY)]
     cm = CollisionModel(arms, objects, table=0.0, held=held, grasps=[("left", "bottle")],
                         allowed=[("spatula", "caquelon")])
     all_pairs = {frozenset(p) for p in itertools.combinations(cm.bodies, 2)}
@@ -394,7 +400,7 @@ def test_checked_and_excluded_pairs_partition_every_pair_with_their_reasons():
 
 def test_user_names_for_allowed_contacts_and_clear_errors():
     arms = two_arms()
-    vase = Obstacle("vase", np.array([0.5, 0.0, 0.1]), I, {"type": "sphere", "radius": 0.05})
+    vase = Obstacle("vase", np.array([0.5, 0.0, 0.1]), IDENTITY, {"type": "sphere", "radius": 0.05})
     cm = CollisionModel(arms, [vase], table=0.0, allowed=[("left:hand", "vase"), ("right:fingers", "table"),
                                                           ("arm 'left' panda_link5", "right:panda_link5")])
     reasons = {frozenset((e.pair.a, e.pair.b)) for e in cm.excluded}
@@ -405,11 +411,11 @@ def test_user_names_for_allowed_contacts_and_clear_errors():
     with pytest.raises(ValueError, match="'pot' names no body"):
         CollisionModel(arms, [vase], allowed=[("pot", "vase")])
     with pytest.raises(ValueError, match="unknown shape"):
-        CollisionModel(arms, [Obstacle("x", np.zeros(3), I, {"type": "cone", "radius": 1})])
+        CollisionModel(arms, [Obstacle("x", np.zeros(3), IDENTITY, {"type": "cone", "radius": 1})])
     with pytest.raises(ValueError, match="radius as 1 positive"):
-        CollisionModel(arms, [Obstacle("x", np.zeros(3), I, {"type": "sphere", "radius": -1})])
+        CollisionModel(arms, [Obstacle("x", np.zeros(3), IDENTITY, {"type": "sphere", "radius": -1})])
     with pytest.raises(ValueError, match="unknown arm 'middle'"):
-        CollisionModel(arms, held=[Held("middle", "x", {"type": "sphere", "radius": 0.1}, np.zeros(3), I)])
+        CollisionModel(arms, held=[Held("middle", "x", {"type": "sphere", "radius": 0.1}, np.zeros(3), IDENTITY)])
     with pytest.raises(ValueError, match="expected 14 joint positions"):
         cm.distances(np.zeros(7))
     with pytest.raises(ValueError, match="missing arm"):
@@ -432,13 +438,16 @@ def scene_for_sweeps():
     arms = two_arms()
     rng = np.random.default_rng(9)
     objects = [
-        Obstacle("ball", np.array([0.4, 0.2, 0.5]), I, {"type": "sphere", "radius": 0.06}),
-        Obstacle("crate", np.array([0.45, -0.25, 0.35]), quat.from_matrix(rotation(rng)), {"type": "box", "size": [0.12, 0.1, 0.2]},
-                 parts=(({"type": "cylinder", "radius": 0.02, "height": 0.1}, np.array([0.0, 0.0, 0.15]), I),)),
-        Obstacle("vase", np.array([0.35, 0.0, 0.3]), quat.from_matrix(rotation(rng)), {"type": "cylinder", "radius": 0.05, "height": 0.25}),
+        Obstacle("ball", np.array([0.4, 0.2, 0.5]), IDENTITY, {"type": "sphere", "radius": 0.06}),
+        Obstacle("crate", np.array([0.45, -0.25, 0.35]), quat.from_matrix(rotation(rng)),
+                 {"type": "box", "size": [0.12, 0.1, 0.2]},
+                 parts=(({"type": "cylinder", "radius": 0.02, "height": 0.1}, np.array([0.0, 0.0, 0.15]), IDENTITY),)),
+        Obstacle("vase", np.array([0.35, 0.0, 0.3]), quat.from_matrix(rotation(rng)),
+                 {"type": "cylinder", "radius": 0.05, "height": 0.25}),
     ]
-    held = [Held("right", "bottle", {"type": "cylinder", "radius": 0.03, "height": 0.2}, np.array([0.0, 0.0, 0.03]), I),
-            Held("left", "box", {"type": "box", "size": [0.04, 0.04, 0.1]}, np.array([0.0, 0.0, 0.02]), I)]
+    held = [Held("right", "bottle", {"type": "cylinder", "radius": 0.03, "height": 0.2}, np.array([0.0, 0.0, 0.03]),
+                 IDENTITY),
+            Held("left", "box", {"type": "box", "size": [0.04, 0.04, 0.1]}, np.array([0.0, 0.0, 0.02]), IDENTITY)]
     return CollisionModel(arms, objects, table=0.0, held=held)
 
 
@@ -505,13 +514,13 @@ def test_capsules_are_conservative_against_pybullets_meshes():
     from fondue_cli.backends.sim import ArmSpec, SimBackend, pb
     from fondue_cli.task.model import SceneObject
 
-    objects = [SceneObject("ball", np.array([0.45, 0.0, 0.35]), I, {"type": "sphere", "radius": 0.06}),
-               SceneObject("crate", np.array([0.5, 0.25, 0.15]), I, {"type": "box", "size": [0.12, 0.1, 0.3]}),
+    objects = [SceneObject("ball", np.array([0.45, 0.0, 0.35]), IDENTITY, {"type": "sphere", "radius": 0.06}),
+               SceneObject("crate", np.array([0.5, 0.25, 0.15]), IDENTITY, {"type": "box", "size": [0.12, 0.1, 0.3]}),
                SceneObject("vase", np.array([0.45, -0.25, 0.15]), quat.from_rpy(0.0, 0.8, 0.0),
                            {"type": "cylinder", "radius": 0.05, "height": 0.3})]
     cm = CollisionModel({"a": PandaModel()}, objects)
     gaps = []
-    with SimBackend([ArmSpec("a", np.zeros(3), I)], objects=objects, table=False) as sim:
+    with SimBackend([ArmSpec("a", np.zeros(3), IDENTITY)], objects=objects, table=False) as sim:
         arm = sim.arms[0]
         link_index = {name: i for i, name in arm.link_names.items()}
         bodies = {name: body for body, name in sim.objects.items()}

@@ -77,7 +77,7 @@ def test_the_joints_put_the_tool_on_the_planned_pose_at_every_sample(plans, name
 def test_the_joints_stay_inside_the_limits(plans, name):
     plan = plans[name]
     dt = plan.task.dt
-    for arm, jt in plan.joints.items():
+    for jt in plan.joints.values():
         assert np.all(jt.q >= panda.Q_MIN) and np.all(jt.q <= panda.Q_MAX)
         assert np.all(np.abs(jt.dq) <= panda.DQ_MAX)
         ddq = np.gradient(jt.dq, dt, axis=0)

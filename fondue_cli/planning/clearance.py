@@ -22,7 +22,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.robot.collision import CollisionModel, Held, Obstacle, Table
+from fondue_cli.robot.collision import CollisionModel, Held, Obstacle, Sweep, Table
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task import model as m
 
@@ -42,13 +42,13 @@ def _same_arm(a: str, b: str) -> bool:
 
 def task_clearance(task: m.Task) -> float:
     """The task's ``planner.clearance`` (m), or the default."""
-    return float(getattr(task, "clearance", None) or DEFAULT_CLEARANCE)
+    value = getattr(task, "clearance", None)
+    return float(value) if value else DEFAULT_CLEARANCE
 
 
 def object_clearances(task: m.Task) -> dict[str, float]:
     """The objects' own ``clearance`` (m), where given."""
-    return {name: float(o.clearance) for name, o in task.objects.items()
-            if getattr(o, "clearance", None) is not None}
+    return {name: float(o.clearance) for name, o in task.objects.items() if o.clearance is not None}
 
 
 def task_arms(task: m.Task) -> dict[str, PandaModel]:
@@ -102,7 +102,7 @@ class SceneClearance:
                 c[k] = SELF_CLEARANCE
         self.pair_clearance = c
         self._index = {(p.a, p.b): k for k, p in enumerate(model.pairs)}
-        self._last = None
+        self._last: tuple[tuple, Sweep] | None = None
 
     @property
     def largest(self) -> float:
@@ -123,7 +123,8 @@ class SceneClearance:
     def sweep(self, q: dict[str, np.ndarray]):
         """The model's sweep (distances, not margins) at the same threshold; the last one is
         kept, so that the checks of one trajectory share it."""
-        key = tuple((name, np.asarray(v).shape, hash(np.ascontiguousarray(v).tobytes())) for name, v in sorted(q.items()))
+        key = tuple((name, np.asarray(v).shape, hash(np.ascontiguousarray(v).tobytes()))
+                    for name, v in sorted(q.items()))
         if self._last is not None and self._last[0] == key:
             return self._last[1]
         sw = self.model.sweep(q, threshold=self.largest + self.threshold)

@@ -95,7 +95,7 @@ def clearance_rows(task: m.Task, scene: SceneClearance, q: dict[str, np.ndarray]
             continue  # a link the hand does not carry: the elbow's to clear, or refused
         (arm_a, _), (arm_b, body_b) = rigid
         key = (arm_a, arm_b) if arm_b is not None else (arm_a, body_b)
-        if arm_b is not None and arm_b < arm_a:  # one orientation per pair of arms
+        if arm_b is not None and arm_a is not None and arm_b < arm_a:  # one orientation per pair of arms
             key, rigid = (arm_b, arm_a), (rigid[1], rigid[0])
         groups.setdefault(key, []).append((int(k), rigid))
     out: list[HandRow] = []
@@ -202,7 +202,7 @@ def _run_normal(scene: SceneClearance, q: dict[str, np.ndarray], run: np.ndarray
 def _world_support(model, arm: str | None, body: str, v: np.ndarray, frames) -> np.ndarray:
     """``max_{x ∈ body(s)} v_s · x`` per sample: the body where the joint plan puts it
     (``frames``: per arm the joint placements of the samples) or fixed; v (n, 3) or (3,)."""
-    out = None
+    out: np.ndarray | None = None
     for x in model.pieces(body):
         if x.arm is None:
             h = x.support(v)
@@ -214,6 +214,7 @@ def _world_support(model, arm: str | None, body: str, v: np.ndarray, frames) -> 
             vw = np.broadcast_to(v, pj.shape)
             h = np.einsum("ni,ni->n", vw, pj) + x.support(np.einsum("nji,nj->ni", Rj, vw))
         out = h if out is None else np.maximum(out, h)
+    assert out is not None, f"{body} has no pieces"
     return out
 
 

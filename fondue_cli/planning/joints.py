@@ -506,8 +506,8 @@ def _qp_step(arms: list[_Arm], clearance_rows: list[ClearanceRow], d_min: float,
             hard = np.abs(d2) > 0.3 * a_lim
             if hard.any():
                 kk, jj = np.nonzero(hard)
-                cc = np.stack([kk + 2 + i * K, kk + 1 + i * K, kk + i * K], axis=1)
-                vv = np.stack([n[kk + 2, jj], -2.0 * n[kk + 1, jj], n[kk, jj]], axis=1)
+                cc: np.ndarray = np.stack([kk + 2 + i * K, kk + 1 + i * K, kk + i * K], axis=1)
+                vv: np.ndarray = np.stack([n[kk + 2, jj], -2.0 * n[kk + 1, jj], n[kk, jj]], axis=1)
                 add(cc, vv, a_lim[jj] - d2[kk, jj])
                 add(cc, -vv, a_lim[jj] + d2[kk, jj])
         if K > 1:
@@ -520,16 +520,16 @@ def _qp_step(arms: list[_Arm], clearance_rows: list[ClearanceRow], d_min: float,
                 add(cc, vv, v_lim[jj] - dq[kk, jj])
                 add(cc, -vv, v_lim[jj] + dq[kk, jj])
     for row in clearance_rows:
-        cc, vv = [], []
+        row_cols: list[int] = []
+        row_vals: list[float] = []
         for name, g in row.gradients.items():
             i = index[name]
             a = arms[i]
             for k, w in _interpolation(row.s, D, K):
-                cc.append(i * K + k)
-                vv.append(-w * float(g @ a.n_k[k]))
-        width = len(cc)
-        if width:
-            add(np.array([cc]), np.array([vv]), np.array([row.distance - d_min]))
+                row_cols.append(i * K + k)
+                row_vals.append(-w * float(g @ a.n_k[k]))
+        if row_cols:
+            add(np.array([row_cols]), np.array([row_vals]), np.array([row.distance - d_min]))
     n_s = n_rows
     n = n_alpha + n_s
     if n_rows:

@@ -191,7 +191,7 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
                                                    clearance=scene, d_min=0.0)
             break
         except JointPlanError as err:
-            if err.kind == "clearance" and err.detail.get("q") and rounds < HAND_ROUNDS:
+            if err.kind == "clearance" and err.detail.get("q") and scene is not None and rounds < HAND_ROUNDS:
                 # the elbow could not clear it: what link6 and the hand carry moves with the hands' path
                 new = clearance_rows(task, scene, err.detail["q"], {n: ap.samples.position for n, ap in arms.items()},
                                      hand_rotations(arms), joints=WITH_LINK6)
@@ -232,9 +232,9 @@ def _hands(task: m.Task, form: str, orientations, rotations, hand_rows: list[Han
            ) -> tuple[list[GroupPlan], dict[str, ArmPlan], float]:
     """The hands' paths: one position QP per arm group, with the hand rows so far."""
     groups: list[GroupPlan] = []
-    for arms in arm_groups(task, [r.arms for r in hand_rows if len(r.arms) > 1]):
+    for group in arm_groups(task, [r.arms for r in hand_rows if len(r.arms) > 1]):
         try:
-            groups.append(plan_group(task, arms, form, rotations, hand_rows))
+            groups.append(plan_group(task, group, form, rotations, hand_rows))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,7 +86,7 @@ def timeline(task: m.Task) -> Timeline:
     return Timeline(K=task.K, D=task.D, dt=task.dt, order=task.order)
 
 
-def arm_groups(task: m.Task, couplings: list[tuple[str, ...]] = ()) -> list[list[str]]:
+def arm_groups(task: m.Task, couplings: Sequence[tuple[str, ...]] = ()) -> list[list[str]]:
     """Arms coupled by a constraint (meet, linear over several arms) or by ``couplings``
     (the arms of a hand-path row between two arms) plan together."""
     parent = {a: a for a in task.arms}

@@ -34,6 +34,7 @@ from fondue_cli.backends.base import TORQUE, Backend, BackendFault, Command, Con
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import APPROACH, HOLD, SETTLE, TRACK, ArmRecord, RunRecord, Sink
+from fondue_cli.planning.joints import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.robot.model import PandaModel
@@ -150,7 +151,7 @@ class Run:
             q_starts.append(q0)
             ref = Reference.from_trajectory(s, disc, pad=pad)
             trackers.append(make_tracker(controller, model, ref, task.tracking, q_start=q0,
-                                         joints=(jt.q, jt.self_motion) if jt is not None else None))
+                                         joints=_followed(jt)))
             settle_ref = Reference.hold(p0, s.orientation[0], disc, pad=pad)
             settlers.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0,
                                          joints=(q0[None], np.zeros((1, 7))) if jt is not None else None))
@@ -420,3 +421,11 @@ def run_task(task: tm.Task, backend: Backend, controller: str | None = None, *,
     if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first
         sink.begin(plan)
     return run_plan(plan, backend, controller, models=models, model_error=model_error, sink=sink, **kw)
+
+
+def _followed(jt: JointTrajectory | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The planned joints the posture follows, with their self-motion rate (0 where the
+    plan has none: an arm that stays still)."""
+    if jt is None:
+        return None
+    return jt.q, jt.self_motion if jt.self_motion is not None else np.zeros_like(jt.q)

@@ -112,9 +112,10 @@ def clearance_figures(result: RunResult) -> dict[str, Any]:
     """The planned closest pair with the scene and the other arms (capsules), and the one the
     simulator saw (its meshes' closest points, every 10 ms of the tracked motion)."""
     c = result.plan.collision
+    assert c is not None, "clearance figures of a plan without a collision report"
     planned = min(c.per_arm.values(), key=lambda x: x[0]) if c.per_arm else (float("inf"), ("", ""), 0.0)
-    out: dict[str, Any] = {"planned_min_m": planned[0], "planned_pair": list(planned[1]), "planned_t": planned[2],
-                           "between_samples_m": c.between_samples}
+    out: dict[str, Any] = {"planned_min_m": planned[0], "planned_pair": list(planned[1]),
+                           "planned_t": planned[2], "between_samples_m": c.between_samples}
     seen = result.clearance_seen
     if seen is not None:
         out.update(simulated_min_m=seen[0], simulated_pair=[seen[1], seen[2]], simulated_t=seen[3])
@@ -128,7 +129,8 @@ def format_summary(report: dict[str, Any]) -> str:
              + f" — {report['duration_s']:.3f} s tracked"]
     cl = report.get("clearance")
     if cl:
-        line = f"  clearance: planned {cl['planned_min_m'] * 100:.1f} cm ({cl['planned_pair'][0]} – {cl['planned_pair'][1]})"
+        a, b = cl["planned_pair"]
+        line = f"  clearance: planned {cl['planned_min_m'] * 100:.1f} cm ({a} – {b})"
         if "simulated_min_m" in cl:
             line += (f"; the simulator saw {cl['simulated_min_m'] * 100:.1f} cm "
                      f"({cl['simulated_pair'][0]} – {cl['simulated_pair'][1]})")

@@ -109,7 +109,7 @@ class Posture:
 
     def at(self, k: int) -> None:
         """Follow the planned trajectory's sample k (clipped to its last; no-op without one)."""
-        if self._q_ref is None:
+        if self._q_ref is None or self._dq_ref is None:
             return
         n = len(self._q_ref)
         k = k if k < n else n - 1
