@@ -11,7 +11,9 @@ import pytest
 
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.planning import joints as jp
+from fondue_cli.planning.joint_figures import SINGULAR
+from fondue_cli.planning.joint_rollout import project_one
+from fondue_cli.planning.joint_samples import Arm, HandPath, null_vectors
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.robot import panda
 from fondue_cli.robot.batch import BatchKinematics, log3
@@ -46,7 +48,7 @@ def test_batched_kinematics_is_pinocchio_to_round_off():
 
 def test_null_vectors_span_the_self_motion():
     J = np.random.default_rng(5).normal(size=(40, 6, 7))
-    n = jp.null_vectors(J)
+    n = null_vectors(J)
     assert np.abs(np.einsum("kij,kj->ki", J, n)).max() < 1e-12
     assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
 
@@ -87,7 +89,7 @@ def test_the_joints_stay_inside_the_limits(plans, name):
         margin = np.minimum(jt.q - panda.Q_MIN, panda.Q_MAX - jt.q) / (panda.Q_MAX - panda.Q_MIN)
         assert jt.limit_margin[0] == pytest.approx(margin.min())
         assert jt.peak_speed[0] == pytest.approx((np.abs(jt.dq) / panda.DQ_MAX).max())
-        assert jt.min_singular_value[0] > jp.SINGULAR
+        assert jt.min_singular_value[0] > SINGULAR
 
 
 def test_a_fixed_start_is_kept_and_a_free_one_is_chosen():
@@ -97,9 +99,9 @@ def test_a_fixed_start_is_kept_and_a_free_one_is_chosen():
     # the same start pose with the elbow elsewhere: a step along the self-motion, projected
     model = PandaModel()
     J = model.tool_jacobian(start)
-    n = jp.null_vectors(J[None])[0]
-    arm = jp._Arm("right", model, jp.HandPath(task.dt, task.D, *_hand(plan_task(task, joints=False), "right")))
-    moved, err = jp._project_one(arm, start + 0.3 * n, 0, push=False)
+    n = null_vectors(J[None])[0]
+    arm = Arm("right", model, HandPath(task.dt, task.D, *_hand(plan_task(task, joints=False), "right")))
+    moved, err = project_one(arm, start + 0.3 * n, 0, push=False)
     assert err < 1e-12 and np.abs(moved - start).max() > 0.1
     kept = plan_task(task, starts={"right": moved}, fixed_starts={"right"}).joints["right"]
     assert np.abs(kept.q[0] - moved).max() < 1e-12
