@@ -41,7 +41,8 @@ import fondue_cli  # noqa: F401  (first: its one BLAS thread before numpy loads)
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning.plan import plan_task
 from fondue_cli.robot import panda
-from fondue_cli.robot.collision import CollisionModel, Obstacle
+from fondue_cli.robot.collision import CollisionModel
+from fondue_cli.robot.collision_scene import Obstacle
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task.load import load_task_text
 

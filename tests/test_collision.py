@@ -1,4 +1,4 @@
-"""The collision model against independent computations (fondue_cli.robot.collision).
+"""The collision model against independent computations (fondue_cli.robot.collision and collision_*).
 
 Every distance is checked against something written here from the definitions (segment–
 segment by its five candidate minima, point–box and point–cylinder in closed form, a 1-D
@@ -25,7 +25,8 @@ from fondue_cli.robot.capsules import (
     collision_vertices,
     fit_capsules,
 )
-from fondue_cli.robot.collision import CollisionModel, Held, Obstacle, Table
+from fondue_cli.robot.collision import CollisionModel
+from fondue_cli.robot.collision_scene import Held, Obstacle, Table
 from fondue_cli.robot.distance import (
     point_cylinder,
     segment_box,

@@ -10,7 +10,7 @@ from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.errors import FondueError
 from fondue_cli.planning.clearance import SceneClearance, scene_model
 from fondue_cli.planning.plan import plan_task
-from fondue_cli.robot.collision import Piece
+from fondue_cli.robot.collision_shapes import Piece
 from fondue_cli.run.loop import run_task
 from fondue_cli.run.report import build_report
 from fondue_cli.task.load import load_task_text

@@ -22,7 +22,9 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.robot.collision import CollisionModel, Held, Obstacle, Sweep, Table
+from fondue_cli.robot.collision import CollisionModel
+from fondue_cli.robot.collision_results import Sweep
+from fondue_cli.robot.collision_scene import Held, Obstacle, Table
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.task import model as m
 

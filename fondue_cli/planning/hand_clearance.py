@@ -9,7 +9,7 @@ is closer than its clearance gives the hands' QP a row per knot: for a direction
 
     u · p_a,s − u · p_b,s ≥ c + h_{A(s)}(−u) + h_{B(s)}(u) + u · (p⁰_a,s − p⁰_b,s)
 
-with h the support functions (:class:`~fondue_cli.robot.collision.Piece`) of the bodies
+with h the support functions (:class:`~fondue_cli.robot.collision_shapes.Piece`) of the bodies
 where the current joints put them, p⁰ the hands' current positions, and b's terms a
 constant (p_b = 0) for a fixed obstacle. Moving the hand by δp at fixed orientation moves
 the bodies it carries by δp, so a path meeting the row keeps the two bodies apart by c

@@ -26,7 +26,8 @@ from fondue_cli.backends.base import RobotState
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning.clearance import SceneClearance, object_clearances, task_clearance
 from fondue_cli.recipe.world import RecipeWorld
-from fondue_cli.robot.collision import CollisionModel, Held, Obstacle
+from fondue_cli.robot.collision import CollisionModel
+from fondue_cli.robot.collision_scene import Held, Obstacle
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.reach import solve_ik
 from fondue_cli.task import model as m

@@ -8,7 +8,11 @@
 * :mod:`.capsules`: the capsules that contain each link's URDF collision geometry;
 * :mod:`.collision`: :class:`CollisionModel`, signed distances between the arms, the
   objects, a table and held objects, per configuration (coal) and over a trajectory
-  (:meth:`CollisionModel.sweep`), with :mod:`.distance` (closed-form kernels),
+  (:meth:`CollisionModel.sweep`, :mod:`.collision_sweep`), of the scene of
+  :mod:`.collision_scene` (:class:`Table`, :class:`Obstacle`, :class:`Held`) made of the
+  convex pieces of :mod:`.collision_shapes`, checking the pairs of :mod:`.collision_pairs`,
+  answering with :mod:`.collision_results` (:class:`Pair`, :class:`Closest`,
+  :class:`Linearization`, :class:`Sweep`); with :mod:`.distance` (closed-form kernels),
   :mod:`.batch_kinematics` and :mod:`.self_collision` (which self pairs are checked).
 * :mod:`.model_error`: ``--model-error``, the controller's inertias perturbed and the
   simulated joints' friction and torque noise.
@@ -30,10 +34,12 @@ from .reach import Reach, check_pose, reach_radius
 
 # The collision model loads on first use: it costs about 50 ms of imports that the commands
 # which never check collisions should not pay.
-_LAZY = {name: ".capsules" for name in ("CAPSULES", "Capsule")} | {
-    name: ".collision"
-    for name in ("Closest", "CollisionModel", "Held", "Linearization", "Obstacle", "Pair", "Sweep", "Table")
-}
+_LAZY = (
+    {name: ".capsules" for name in ("CAPSULES", "Capsule")}
+    | {"CollisionModel": ".collision"}
+    | {name: ".collision_scene" for name in ("Held", "Obstacle", "Table")}
+    | {name: ".collision_results" for name in ("Closest", "Linearization", "Pair", "Sweep")}
+)
 
 
 def __getattr__(name: str):

@@ -1,7 +1,8 @@
 """Closed-form signed distances between segments, points and boxes, vectorised over samples.
 
-These are the exact narrow phase of :meth:`fondue_cli.robot.collision.CollisionModel.sweep`:
-a capsule is a segment inflated by its radius and a sphere a capsule of length zero, so
+These are the exact narrow phase of :meth:`fondue_cli.robot.collision.CollisionModel.sweep`
+(:mod:`.collision_sweep`): a capsule is a segment inflated by its radius and a sphere a
+capsule of length zero, so
 
 * capsule–capsule: ``d = dist([P₁, Q₁], [P₂, Q₂]) − r₁ − r₂``;
 * capsule–box: ``d = sd([P, Q], box) − r``,
