@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fondue_cli.output.atomic import atomic_path
-from fondue_cli.planning.joints import JointTrajectory
+from fondue_cli.planning.joint_figures import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 from fondue_cli.robot.panda import JOINT_NAMES as PANDA_JOINTS

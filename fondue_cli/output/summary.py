@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.planning.joints import JointTrajectory
+from fondue_cli.planning.joint_figures import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fondue_cli.errors import Diagnostic, FondueError
-from fondue_cli.exceptions import PlanFailed, PlanInfeasible
+from fondue_cli.exceptions import JointPlanError, PlanFailed, PlanInfeasible
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning import orientation as ori
 from fondue_cli.planning.clearance import (
@@ -25,7 +25,10 @@ from fondue_cli.planning.clearance import (
 )
 from fondue_cli.planning.constraints import HandRow
 from fondue_cli.planning.hand_clearance import WITH_LINK6, clearance_rows, hand_rotations
-from fondue_cli.planning.joints import HandPath, JointPlanError, JointPlanStats, JointTrajectory, plan_joints, roll_out
+from fondue_cli.planning.joint_figures import JointTrajectory
+from fondue_cli.planning.joint_samples import HandPath
+from fondue_cli.planning.joint_sqp import JointPlanStats
+from fondue_cli.planning.joints import plan_joints, roll_out
 from fondue_cli.planning.position import GroupPlan, arm_groups, plan_group, timeline
 from fondue_cli.planning.report import (
     ItemReport,

@@ -34,7 +34,7 @@ from fondue_cli.backends.base import TORQUE, Backend, BackendFault, Command, Con
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import APPROACH, HOLD, SETTLE, TRACK, ArmRecord, RunRecord, Sink
-from fondue_cli.planning.joints import JointTrajectory
+from fondue_cli.planning.joint_figures import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.robot.model import PandaModel
