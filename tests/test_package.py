@@ -39,7 +39,7 @@ def test_every_exception_fondue_defines_derives_from_the_root():
 
 
 def test_user_errors_are_fondue_errors_and_internal_ones_are_not():
-    from fondue_cli.backends.franka_faults import RobotFault
+    from fondue_cli.backends.franka import RobotFault
     from fondue_cli.errors import FondueError
     from fondue_cli.exceptions import EmulatorError, HandshakeError, PlanFailed, PlanInfeasible
     from fondue_cli.sensors.probe import ProbeError, ProbeTimeout

@@ -29,7 +29,7 @@ module's write — a few array operations and one Pinocchio gravity call; timing
 preallocated arrays, nothing is formatted or allocated per cycle. Every pylibfranka call runs
 under a deadline of the :mod:`.fci.watchdog` process (pylibfranka blocks without a deadline
 and keeps the GIL). A reflex, a lost connection or a silent robot raises :class:`RobotFault`
-(exit code 4) whose message carries the robot's own reason (:mod:`.franka_faults`).
+(exit code 4) whose message carries the robot's own reason.
 
 Real-time scheduling: libfranka's ``RealtimeConfig.kEnforce`` (SCHED_FIFO, needs a
 PREEMPT_RT kernel and rtprio rights) for robots on the network; ``kIgnore`` for loopback
@@ -41,6 +41,7 @@ from __future__ import annotations
 import gc
 import ipaddress
 import math
+import re
 import socket
 import time
 from dataclasses import dataclass, field
@@ -53,11 +54,10 @@ from fondue_cli.errors import FondueError
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 
-from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
+from .base import TORQUE, VELOCITY, BackendFault, Command, Contact, Discretization, RobotState
 from .fci.client import HandshakeError, probe
 from .fci.protocol import VERSION
-from .fci.watchdog import Watchdog, robot_sockets
-from .franka_faults import RobotFault, one_line, peer_closed, reflex_errors, robot_fault
+from .fci.watchdog import Watchdog, robot_sockets, tcp_state
 
 _clock = time.perf_counter
 
@@ -80,6 +80,17 @@ TIMEOUT_CYCLE = 1.5
 _GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
+class RobotFault(BackendFault):
+    """The robot stopped the run: a reflex, a lost connection, a robot that stopped answering.
+
+    A :class:`~.base.BackendFault` (exit code 4) whose ``message`` carries the robot's own
+    reason: ``arm``, ``address``; ``kind`` (reflex, network, timeout, command, control,
+    error); ``errors`` (the robot's error flags, for a reflex); ``robot_message``
+    (libfranka's words); ``t`` (control time, s); ``stopped``: whether the robot is known to
+    have stopped itself.
+    """
+
+
 def _pylibfranka():
     try:
         import pylibfranka  # lazy and optional: the franka extra
@@ -100,6 +111,21 @@ def is_loopback(address: str) -> bool:
                    for info in socket.getaddrinfo(address, None, socket.AF_INET))
     except (OSError, ValueError):
         return False
+
+
+def _reflex_errors(message: str) -> list[str]:
+    m = re.search(r"\[([^\]]*)\]", message)
+    if not m:
+        return []
+    return [e.strip().strip('"') for e in m.group(1).split(",") if e.strip()]
+
+
+def _one_line(message) -> str:
+    """libfranka's message on one line, without its ``libfranka:`` prefixes."""
+    text = " ".join(str(message).split())
+    while text.lower().startswith("libfranka:"):
+        text = text[len("libfranka:"):].strip()
+    return text
 
 
 @dataclass
@@ -237,11 +263,11 @@ class FrankaBackend:
             except fr.RealtimeException as e:
                 raise FondueError(
                     f"{who}: real-time scheduling is enforced ({self.realtime_why}) and libfranka "
-                    f"could not get it ({one_line(e)}): run on a PREEMPT_RT kernel as a user allowed real-time "
+                    f"could not get it ({_one_line(e)}): run on a PREEMPT_RT kernel as a user allowed real-time "
                     "priority (docs/franka.md), or pass --realtime ignore to run without it "
                     "(cycles may then be missed)", exit_code=1) from None
             except (fr.NetworkException, fr.FrankaException, RuntimeError) as e:
-                raise FondueError(f"{who}: libfranka could not connect: {one_line(e)}",
+                raise FondueError(f"{who}: libfranka could not connect: {_one_line(e)}",
                                   exit_code=1) from None
             finally:
                 self._wd.disarm(a.slot)
@@ -592,12 +618,56 @@ class FrankaBackend:
             setattr(self, name, new)
 
     def _fault(self, a: _Arm, exc: Exception, what: str, timeout: float, record: bool = True) -> RobotFault:
-        """The exception of a pylibfranka call as a :class:`RobotFault` (robot's words kept,
-        :func:`.franka_faults.robot_fault`); the arm is faulted, and the first fault recorded."""
-        f = robot_fault(_pylibfranka(), exc, a.name, a.address, what, self._t, self._running, timeout,
-                        tripped=a.slot >= 0 and self._wd.tripped(a.slot),
-                        peer_closed=lambda: (a.slot >= 0 and self._wd.peer_closed(a.slot)) or peer_closed(a.tcp_fd),
-                        last_errors=lambda: self._last_motion_errors(a))
+        """The exception of a pylibfranka call as a :class:`RobotFault` (robot's words kept)."""
+        fr = _pylibfranka()
+        msg = _one_line(exc)
+        who = f"arm '{a.name}' ({a.address})"
+        t = self._t
+        when = f" at t = {t:.3f} s" if self._running else ""
+        tripped = a.slot >= 0 and self._wd.tripped(a.slot)
+        if tripped:
+            kind = "timeout"
+            text = (f"{who}: the robot did not answer ({what}){when} within {timeout:g} s; fondue "
+                    "closed the connection. Check the robot in Desk (is FCI still active, an "
+                    "error?), the network cable, and that no other client uses the robot")
+        elif isinstance(exc, fr.ControlException) and "reflex" in msg.lower():
+            kind = "reflex"
+            errors = _reflex_errors(msg) or self._last_motion_errors(a)
+            reason = ", ".join(errors) or "no reason given"
+            text = (f"{who}: the robot stopped the motion by a reflex{when}: {reason} "
+                    f"(libfranka: {msg}). {_reflex_hint(errors)}; run with --recover to clear "
+                    "the reflex automatically afterwards")
+            f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg,
+                           errors=errors, t=t, stopped=True)
+            a.faulted = True
+            if record and self.fault is None:
+                self.fault = f
+            return f
+        elif isinstance(exc, fr.NetworkException):
+            kind = "network"
+            peer_closed = (a.slot >= 0 and self._wd.peer_closed(a.slot)) or _peer_closed(a.tcp_fd)
+            low = msg.lower()
+            if peer_closed or "server closed connection" in low:
+                cause = "the robot closed the connection"
+            elif "udp receive" in low and "timeout" in low:
+                cause = "the robot stopped sending its state (none for 1 s)"
+            elif "interrupted" in low or "closed" in low or "reset" in low:
+                cause = "the connection to the robot was lost"
+            else:
+                cause = "a network error"
+            text = (f"{who}: {cause} while {what}{when} (libfranka: {msg}). The robot stops "
+                    "by itself when commands stop coming; check the network cable, the robot (Desk) "
+                    "and that nothing else loads this computer's network")
+        elif isinstance(exc, fr.CommandException):
+            kind = "command"
+            text = f"{who}: the robot refused {what}: {msg}"
+        elif isinstance(exc, fr.ControlException):
+            kind = "control"
+            text = f"{who}: the motion was aborted while {what}{when}: {msg}"
+        else:
+            kind = "error"
+            text = f"{who}: {what} failed: {type(exc).__name__}: {msg}"
+        f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg, t=t)
         a.faulted = True
         if record and self.fault is None:
             self.fault = f
@@ -610,7 +680,7 @@ class FrankaBackend:
         self._wd.arm(a.slot, 1.0)
         try:
             st = a.robot.read_once()
-            return reflex_errors(str(st.last_motion_errors))
+            return _reflex_errors(str(st.last_motion_errors))
         except Exception:  # only a better message was at stake
             return []
         finally:
@@ -671,6 +741,29 @@ class FrankaBackend:
 
 def _vec(v) -> str:
     return ", ".join(f"{float(x):.2f}" for x in v)
+
+
+def _reflex_hint(errors: list[str]) -> str:
+    e = set(errors)
+    if "communication_constraints_violation" in e:
+        return ("Commands came too late or not at all (20 missed in a row): use a real-time kernel, "
+                "a direct cable, and keep the computer otherwise idle")
+    if "tau_J_range_violation" in e or "controller_torque_discontinuity" in e:
+        return "The commanded torque was beyond what the robot accepts: make the task slower or smaller"
+    if e & {"cartesian_reflex", "joint_reflex"}:
+        return "The robot felt a collision (external force above the thresholds): clear the way"
+    if e & {"joint_position_limits_violation", "joint_velocity_violation"}:
+        return "A joint reached its limit: move the goal or the constraints away from the edge"
+    if any(x.startswith("joint_motion_generator") for x in e):
+        return "The joint velocity command was not smooth enough for the robot"
+    return "See Franka's documentation of these errors"
+
+
+def _peer_closed(fd: int) -> bool:
+    """Whether the robot closed the TCP connection first (libfranka may close its side later)."""
+    if fd < 0:
+        return False
+    return tcp_state(fd) in ("CLOSE_WAIT", "LAST_ACK", "CLOSING")
 
 
 def _tcp_fds(address: str) -> list[int]:

@@ -122,8 +122,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     if status == FAIL:
         return out, checks
     # libfranka itself: connect, model, (motion)
-    from fondue_cli.backends.franka import FrankaBackend
-    from fondue_cli.backends.franka_faults import RobotFault
+    from fondue_cli.backends.franka import FrankaBackend, RobotFault
     from fondue_cli.robot.model import PandaModel
 
     model = PandaModel()
@@ -158,7 +157,7 @@ def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
-    from fondue_cli.backends.franka_faults import RobotFault
+    from fondue_cli.backends.franka import RobotFault
     from fondue_cli.robot import panda
     from fondue_cli.tracking.joint_path import JointPath
 
