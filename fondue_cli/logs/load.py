@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -197,7 +198,7 @@ def _cdr_many(schema, payloads: list[bytes]) -> dict:
         tpl = temperature_template(first.header.frame_id)
         names = ()
     if all(len(b) == tpl.size for b in payloads):
-        out = tpl.decode(b"".join(payloads))
+        out: dict[str, Any] = tpl.decode(b"".join(payloads))  # the arrays, then "names": a tuple
     else:  # another layout somewhere: the library's decoder, one message at a time
         msgs = [decode(b) for b in payloads]
         out = {"stamp_ns": np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])}

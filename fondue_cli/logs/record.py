@@ -121,4 +121,5 @@ class RunRecord:
         from fondue_cli.output.atomic import atomic_path
 
         with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **data)
+            # the keys are "arm/array" and "meta", never savez_compressed's allow_pickle
+            np.savez_compressed(tmp, **data)  # type: ignore[arg-type]

@@ -339,7 +339,8 @@ def scan(path: Path, problem: str, profile: str, truncated: bool = True, index: 
     chans: dict[int, _Channel] = {}
     metadata: dict[str, dict] = {}
     attachments: list[str] = []
-    t0 = t1 = None
+    t0: int | None = None
+    t1: int | None = None
     total = 0
     for r in iter_records(path, rec, index=index):
         if isinstance(r, Message):
@@ -362,7 +363,7 @@ def scan(path: Path, problem: str, profile: str, truncated: bool = True, index: 
                 metadata[r.name] = decode_metadata(r.metadata)
         elif isinstance(r, Attachment):
             attachments.append(r.name)
-    duration = (t1 - t0) / 1e9 if total else 0.0
+    duration = (t1 - t0) / 1e9 if t0 is not None and t1 is not None else 0.0  # both set iff total
     channels = [ChannelInfo(c.topic, c.schema, c.encoding, c.count, c.count / duration if duration > 0 else None)
                 for _, c in sorted(chans.items())]
     start = t0_run(metadata, t0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,7 +70,7 @@ class StepContext:
 
     objects: dict[str, m.SceneObject]
     bases: dict[str, tuple[np.ndarray, np.ndarray]]
-    starts: dict[str, m.Pose | None]
+    starts: Mapping[str, m.Pose | None]
     defaults: dict[str, YNode]
     name: str
 
@@ -127,7 +128,8 @@ class _TaskBuilder:
         if arms is not None:
             reader.check_ends(arms, constraints)
         tracking = self._tracking(top.get("tracking"))
-        if None in (name, duration, dt, system, knot_dt, weight, tracking) or arms is None:
+        if (name is None or duration is None or dt is None or system is None or knot_dt is None
+                or weight is None or tracking is None or arms is None):
             return None
         return m.Task(
             file=self.file, name=name, duration=duration, dt=dt, system=system, knot_dt=knot_dt,
@@ -158,8 +160,9 @@ class _TaskBuilder:
         r = self.r
         if dt is None or knot_dt is None or duration is None:
             return
-        where = top.get("planner").get("knot_dt") if isinstance(top.get("planner"), YMap) and \
-            "knot_dt" in top.get("planner") else top.get("planner") or top.get("duration")
+        planner = top.get("planner")
+        where = (planner.get("knot_dt") if isinstance(planner, YMap) and "knot_dt" in planner
+                 else planner or top.get("duration"))
         steps = duration / knot_dt
         ratio = knot_dt / dt
         if steps < 1 - 1e-9:
@@ -220,7 +223,7 @@ class _TaskBuilder:
         arms = self.arms
         ok = True
         for name in am.keys():
-            arm = self._arm(name, am.get(name), am.key_mark(name), system)
+            arm = self._arm(name, am.entries[name], am.key_mark(name), system)
             if arm is None:
                 ok = False
             else:
@@ -231,7 +234,7 @@ class _TaskBuilder:
         r = self.r
         what = f"arms.{name}"
         if self.context is not None:
-            return self._step_arm(name, node, key_mark, system)
+            return self._step_arm(self.context, name, node, key_mark, system)
         am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start", "address"))
         if am is None:
             return None
@@ -263,9 +266,10 @@ class _TaskBuilder:
             return None
         return m.Arm(name, robot, base_p, base_q, home, start, goal, key_mark, address)
 
-    def _step_arm(self, name: str, node: YNode, key_mark: Mark, system: str | None) -> m.Arm | None:
-        """An arm of a recipe's motion: base from the scene, start where the arm is now."""
-        r, ctx = self.r, self.context
+    def _step_arm(self, ctx: StepContext, name: str, node: YNode, key_mark: Mark,
+                  system: str | None) -> m.Arm | None:
+        """An arm of a recipe's motion: base from the scene (``ctx``), start where the arm is now."""
+        r = self.r
         what = f"arms.{name}"
         if name not in ctx.bases:
             r.error(f"the scene has no arm '{name}'", key_mark, f"the scene's arms are: {', '.join(ctx.bases)}")
@@ -343,7 +347,8 @@ class _TaskBuilder:
                     posture = None
             if posture is None:
                 return None
-        if None in (controller, priority, horizon, pe, oe, bw, integral):
+        if (controller is None or priority is None or horizon is None or pe is None or oe is None
+                or bw is None or integral is None):
             return None
         return m.Tracking(controller, priority, horizon, pe, oe, bw, posture, integral)
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,7 +63,7 @@ class Step:
 class MoveStep(Step):
     """A motion: its YAML body, turned into a Task when the step starts (objects where they are)."""
 
-    body: YMap = None
+    body: YNode  # a mapping when well formed; build_motion reports it otherwise
     arms: tuple[str, ...] = ()
     file: str = ""
     text: str = ""
@@ -81,7 +82,7 @@ class GripperStep(Step):
 
 @dataclass(frozen=True)
 class WaitStep(Step):
-    until: ex.Expression = None
+    until: ex.Expression
     timeout: float = 0.0  # s
     kind = "wait"
 
@@ -97,7 +98,7 @@ class RepeatStep(Step):
 
 @dataclass(frozen=True)
 class CheckStep(Step):
-    condition: ex.Expression = None
+    condition: ex.Expression
     kind = "check"
 
 
@@ -150,9 +151,10 @@ class _RecipeBuilder:
                         optional=("parameters", "dt", "system", "planner", "tracking"))
         if top is None:
             return None
-        v = top.get("fondue").value if isinstance(top.get("fondue"), YScalar) else None
+        version = top.get("fondue")
+        v = version.value if isinstance(version, YScalar) else None
         if v != FORMAT_VERSION or isinstance(v, bool):
-            r.error(f"unsupported format version {v!r}", top.get("fondue"),
+            r.error(f"unsupported format version {v!r}", version,
                     f"this fondue reads `fondue: {FORMAT_VERSION}`")
         name = r.string(top.get("recipe"), "recipe")
         params = self._parameters(top.get("parameters"))
@@ -175,7 +177,7 @@ class _RecipeBuilder:
                             r.error(f"objects.{obj.name}.contents.{cname}: {err}",
                                     Mark(where.file, where.line, where.column + err.column - 1)
                                     if where else None)
-        defaults = {k: top.get(k) for k in ("dt", "system", "planner", "tracking") if k in top}
+        defaults = {k: top.entries[k] for k in ("dt", "system", "planner", "tracking") if k in top}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
             return None
@@ -186,8 +188,8 @@ class _RecipeBuilder:
     def _parameters(self, node: YNode | None) -> dict[str, float]:
         out: dict[str, float] = {}
         pm = self.r.mapping(node, "parameters", optional=node.keys() if isinstance(node, YMap) else ())
-        for key in (pm.keys() if pm is not None else []):
-            v = self.r.number(pm.get(key), f"parameters.{key}")
+        for key, val in (pm.entries.items() if pm is not None else ()):
+            v = self.r.number(val, f"parameters.{key}")
             if v is not None:
                 out[key] = v
         return out
@@ -242,7 +244,7 @@ class _RecipeBuilder:
         if sm is None:
             return None
         name = r.string(sm.get("name"), f"{what}.name") if "name" in sm else f"{action} {path}"
-        retries = self._on_failure(sm.get("on_failure"), what) if "on_failure" in sm else 0
+        retries = self._on_failure(sm.entries["on_failure"], what) if "on_failure" in sm else 0
         base = dict(path=path, name=name or f"{action} {path}", mark=sm.mark, retries=retries or 0)
         return getattr(self, f"_{action}")(sm.get(action), f"{what} ({action})", base)
 
@@ -259,7 +261,8 @@ class _RecipeBuilder:
         if not isinstance(node, YMap):
             self.r.error(f"{what} must be a motion (duration, arms, constraints), not {node.describe()}", node)
             return None
-        arms = tuple(node.get("arms").keys()) if isinstance(node.get("arms"), YMap) else ()
+        anode = node.get("arms")
+        arms = tuple(anode.keys()) if isinstance(anode, YMap) else ()
         return MoveStep(**base, body=node, arms=arms, file=self.file, text=self.text)
 
     def _task(self, node: YNode, what: str, base: dict) -> Step | None:
@@ -279,7 +282,8 @@ class _RecipeBuilder:
             return None
         if isinstance(root, YMap) and "fondue" in root.entries:
             root = YMap(root.mark, {k: v for k, v in root.entries.items() if k != "fondue"}, root.key_marks)
-        arms = tuple(root.get("arms").keys()) if isinstance(root, YMap) and isinstance(root.get("arms"), YMap) else ()
+        anode = root.get("arms") if isinstance(root, YMap) else None
+        arms = tuple(anode.keys()) if isinstance(anode, YMap) else ()
         return MoveStep(**base, body=root, arms=arms, file=str(path), text=text)
 
     def _arm(self, node: YNode | None, what: str) -> str | None:
@@ -397,7 +401,7 @@ def arm_pose_after(task: m.Task, name: str) -> m.Pose:
     return m.Pose(arm.goal.position, q, np.zeros(3), np.zeros(3), arm.goal.mark, arm.goal.orientation_mark)
 
 
-def motion_task(recipe: Recipe, step: MoveStep, starts: dict[str, m.Pose | None],
+def motion_task(recipe: Recipe, step: MoveStep, starts: Mapping[str, m.Pose | None],
                 poses: dict | None, diags: Diagnostics, check_reach: bool = True) -> m.Task | None:
     """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``."""
     ctx = StepContext(world_objects(recipe.scene, poses), recipe.scene.bases, starts,

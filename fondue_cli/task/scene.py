@@ -113,19 +113,21 @@ def load_scene(path: str | Path) -> Scene:
     diags = Diagnostics(str(path))
     scene = read_scene(parse_yaml(text, str(path)), str(path), Reader(diags))
     diags.raise_if_any()
+    assert scene is not None  # read_scene returns None only after reporting an error
     return scene
 
 
-def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Scene | None:
+def read_scene(node: YNode | None, file: str, r: Reader, what: str = "the scene") -> Scene | None:
     """A scene from its YAML mapping (a file's root, or a recipe's inline ``scene:``)."""
     sm = r.mapping(node, what, required=("arms",),
                    optional=("fondue", "scene", "table", "objects", "sensors"))
     if sm is None:
         return None
     if "fondue" in sm:
-        v = sm.get("fondue").value if isinstance(sm.get("fondue"), YScalar) else None
+        version = sm.get("fondue")
+        v = version.value if isinstance(version, YScalar) else None
         if v != FORMAT_VERSION:
-            r.error(f"unsupported format version {v!r}", sm.get("fondue"),
+            r.error(f"unsupported format version {v!r}", version,
                     f"this fondue reads `fondue: {FORMAT_VERSION}`")
     name = r.string(sm.get("scene"), "scene") if "scene" in sm else Path(file).stem
     table = _table(r, sm.get("table")) if "table" in sm else None
@@ -137,7 +139,7 @@ def read_scene(node: YNode, file: str, r: Reader, what: str = "the scene") -> Sc
     return Scene(file, name, table, bases, objects, sensors)
 
 
-def _table(r: Reader, node: YNode) -> Table | None:
+def _table(r: Reader, node: YNode | None) -> Table | None:
     tm = r.mapping(node, "table", required=("center", "size"), optional=("height",))
     if tm is None:
         return None
@@ -150,7 +152,7 @@ def _table(r: Reader, node: YNode) -> Table | None:
     return None if c is None or s is None or h is None else Table(c, s, h)
 
 
-def _bases(r: Reader, node: YNode) -> dict | None:
+def _bases(r: Reader, node: YNode | None) -> dict | None:
     am = r.mapping(node, "arms", optional=node.keys() if isinstance(node, YMap) else ())
     if am is None:
         return None
@@ -208,11 +210,11 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
         mass = r.number(item.get("mass"), f"{what}.mass", nonnegative=True, unit="kg") if "mass" in item else 0.0
         frames: dict = {}
         if "frames" in item:
-            fm = r.mapping(item.get("frames"), f"{what}.frames",
-                           optional=item.get("frames").keys() if isinstance(item.get("frames"), YMap) else ())
-            for fname in (fm.keys() if fm is not None else []):
+            fnode = item.get("frames")
+            fm = r.mapping(fnode, f"{what}.frames", optional=fnode.keys() if isinstance(fnode, YMap) else ())
+            for fname, fval in (fm.entries.items() if fm is not None else ()):
                 fw = f"{what}.frames.{fname}"
-                f = r.mapping(fm.get(fname), fw, required=("position",), optional=("orientation",))
+                f = r.mapping(fval, fw, required=("position",), optional=("orientation",))
                 if f is None:
                     continue
                 fp = r.vector(f.get("position"), f"{fw}.position", unit="m")
@@ -223,8 +225,8 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
         contents: dict = {}
         if "contents" in item:
             cm = r.mapping(item.get("contents"), f"{what}.contents", optional=CONTENTS)
-            for cname in (cm.keys() if cm is not None else []):
-                e = _expression(r, cm.get(cname), f"{what}.contents.{cname}")
+            for cname, cval in (cm.entries.items() if cm is not None else ()):
+                e = _expression(r, cval, f"{what}.contents.{cname}")
                 if e is not None:
                     contents[cname] = e
         parts = []

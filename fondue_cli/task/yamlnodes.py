@@ -71,7 +71,7 @@ class _Loader(yaml.SafeLoader):
 _yaml12(_Loader)
 
 if getattr(yaml, "__with_libyaml__", False):
-    class _FastLoader(yaml.CSafeLoader):  # type: ignore[name-defined,misc]
+    class _FastLoader(yaml.CSafeLoader):
         """libyaml's parser with the same resolvers: ten times faster on what is valid."""
 
     _yaml12(_FastLoader)
