@@ -77,10 +77,10 @@ def _all(plan: Plan, seed: int, work: Path, damage, engine, mutants) -> Iterator
 
 def _real_log(work: Path) -> Path:
     """A real two-arm run's log: the plan of tasks/two-arms-meet.yaml tracked kinematically
-    (fondue_cli.logs.synthetic), written by the real writer in chunks of 100 samples."""
-    from fondue_cli.logs.synthetic import synthetic_run
+    (fondue_cli.run.synthetic), written by the real writer in chunks of 100 samples."""
     from fondue_cli.logs.writer import RunLogWriter
     from fondue_cli.planning.plan import plan_task
+    from fondue_cli.run.synthetic import synthetic_run
     from fondue_cli.task.load import load_task
     from tests.fuzz.engine import TASKS
 
