@@ -8,7 +8,7 @@ The hierarchy::
     │   ├── ProbeError         (fondue_cli.sensors.probe) the PT1000 thermometer: ProbeTimeout,
     │   │                      ProbeGarbled, PortGone, ProbeFault
     │   ├── ToolchainMissing, SimError   (fondue_cli.sensors.simprobe) the simulated probe
-    │   └── RobotFault         (fondue_cli.backends.franka) a robot stopped the run
+    │   └── RobotFault         (fondue_cli.backends.franka_fault) a robot stopped the run
     ├── ExpressionError        a recipe's or scene's expression cannot be read
     ├── PlanningError          no plan: PlanInfeasible, PlanFailed, OrientationFailed
     ├── HandshakeError         the FCI handshake with a robot failed at one step

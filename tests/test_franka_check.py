@@ -76,7 +76,7 @@ def test_real_time_scheduling_is_enforced_when_asked(run_cli):
     from pathlib import Path
 
     from fondue_cli.backends.fci.testing import Emulator
-    from fondue_cli.backends.franka import is_loopback
+    from fondue_cli.backends.franka_link import is_loopback
 
     assert is_loopback("127.0.0.2") and is_loopback("localhost") and not is_loopback("172.16.0.2")
     rt = Path("/sys/kernel/realtime")

@@ -1,4 +1,5 @@
-"""Package-wide rules: one exception root, one list of controllers, one BLAS thread setting."""
+"""Package-wide rules: one exception root, one list of controllers, one BLAS thread setting,
+no module over 700 lines."""
 
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ from fondue_cli.exceptions import FondueException
 
 ROOT = Path(__file__).resolve().parents[1]
 BLAS_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: The longest a module of fondue_cli may be (issue 13): a longer one holds more than one idea.
+MAX_MODULE_LINES = 700
 
 
 def _modules():
@@ -39,7 +42,7 @@ def test_every_exception_fondue_defines_derives_from_the_root():
 
 
 def test_user_errors_are_fondue_errors_and_internal_ones_are_not():
-    from fondue_cli.backends.franka import RobotFault
+    from fondue_cli.backends.franka_fault import RobotFault
     from fondue_cli.errors import FondueError
     from fondue_cli.exceptions import EmulatorError, HandshakeError, PlanFailed, PlanInfeasible
     from fondue_cli.sensors.probe import ProbeError, ProbeTimeout
@@ -84,3 +87,22 @@ def test_the_blas_threads_are_set_in_one_place(folder):
              for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) if setting.search(line)]
     assert found == [], f"set the BLAS threads only in fondue_cli/__init__.py, not in {found}"
 
+
+def _long_modules(folder: Path, limit: int = MAX_MODULE_LINES) -> list[str]:
+    """``"path: N lines"`` of every module under ``folder`` longer than ``limit`` lines."""
+    lengths = {p: len(p.read_text(encoding="utf-8").splitlines()) for p in sorted(folder.rglob("*.py"))}
+    return [f"{p.relative_to(folder.parent)}: {n} lines" for p, n in lengths.items() if n > limit]
+
+
+def test_no_module_is_longer_than_700_lines():
+    long = _long_modules(ROOT / "fondue_cli")
+    assert long == [], (f"split these modules by idea, {MAX_MODULE_LINES} lines at most (issue 13): "
+                        + "; ".join(long))
+
+
+def test_the_length_check_names_a_long_module_and_its_length(tmp_path):
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "short.py").write_text("x = 1\n" * MAX_MODULE_LINES, encoding="utf-8")
+    (package / "sub" / "long.py").write_text("x = 1\n" * (MAX_MODULE_LINES + 1), encoding="utf-8")
+    assert _long_modules(package) == [f"pkg/sub/long.py: {MAX_MODULE_LINES + 1} lines"]

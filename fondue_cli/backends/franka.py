@@ -25,24 +25,23 @@ runs the automatic error recovery —, gravity as the task mounts the arm, libfr
 against fondue's) and given safe collision thresholds.
 
 Real-time discipline: the per-cycle work is the tracker step (the run loop's) and this
-module's write — a few array operations and one Pinocchio gravity call; timing goes into
-preallocated arrays, nothing is formatted or allocated per cycle. Every pylibfranka call runs
-under a deadline of the :mod:`.fci.watchdog` process (pylibfranka blocks without a deadline
-and keeps the GIL). A reflex, a lost connection or a silent robot raises :class:`RobotFault`
-(exit code 4) whose message carries the robot's own reason.
+module's write — a few array operations (:mod:`.franka_limits`) and one Pinocchio gravity
+call; timing goes into preallocated arrays (:mod:`.franka_timing`), nothing is formatted or
+allocated per cycle. Every pylibfranka call runs under a deadline of the :mod:`.fci.watchdog`
+process (pylibfranka blocks without a deadline and keeps the GIL). A reflex, a lost connection
+or a silent robot raises :class:`~.franka_fault.RobotFault` (exit code 4) whose message
+carries the robot's own reason (:mod:`.franka_fault`).
 
-Real-time scheduling: libfranka's ``RealtimeConfig.kEnforce`` (SCHED_FIFO, needs a
-PREEMPT_RT kernel and rtprio rights) for robots on the network; ``kIgnore`` for loopback
-addresses (the emulator) or with ``realtime="ignore"``.
+Real-time scheduling (:func:`.franka_link.scheduling`): libfranka's
+``RealtimeConfig.kEnforce`` (SCHED_FIFO, needs a PREEMPT_RT kernel and rtprio rights) for
+robots on the network; ``kIgnore`` for loopback addresses (the emulator) or with
+``realtime="ignore"``.
 """
 
 from __future__ import annotations
 
 import gc
-import ipaddress
 import math
-import re
-import socket
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,13 +50,16 @@ import numpy as np
 import pinocchio as pin
 
 from fondue_cli.errors import FondueError
-from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 
-from .base import TORQUE, VELOCITY, BackendFault, Command, Contact, Discretization, RobotState
+from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
 from .fci.client import HandshakeError, probe
 from .fci.protocol import VERSION
-from .fci.watchdog import Watchdog, robot_sockets, tcp_state
+from .fci.watchdog import Watchdog
+from .franka_fault import RobotFault, one_line, reflex_errors, robot_fault
+from .franka_limits import CommandLimits
+from .franka_link import peer_closed, pylibfranka, scheduling, tcp_fds
+from .franka_timing import CycleTimes
 
 _clock = time.perf_counter
 
@@ -67,10 +69,6 @@ COLLISION_TORQUE = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
 COLLISION_FORCE = (20.0, 20.0, 20.0, 25.0, 25.0, 25.0)
 #: Joint impedance of the robot's internal controller in joint velocity control (N m/rad).
 JOINT_IMPEDANCE = (3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0)
-#: Fraction of the velocity, acceleration and jerk limits a velocity command may use.
-VELOCITY_MARGIN = 0.95
-#: The thesis's per-cycle budget (4.2.4): compute within 0.7 ms, the rest is the network's.
-BUDGET_S = 0.7e-3
 
 #: Deadlines (s) of the pylibfranka calls (the watchdog aborts the connection after them).
 TIMEOUT_CONNECT = 10.0
@@ -80,62 +78,15 @@ TIMEOUT_CYCLE = 1.5
 _GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-class RobotFault(BackendFault):
-    """The robot stopped the run: a reflex, a lost connection, a robot that stopped answering.
-
-    A :class:`~.base.BackendFault` (exit code 4) whose ``message`` carries the robot's own
-    reason: ``arm``, ``address``; ``kind`` (reflex, network, timeout, command, control,
-    error); ``errors`` (the robot's error flags, for a reflex); ``robot_message``
-    (libfranka's words); ``t`` (control time, s); ``stopped``: whether the robot is known to
-    have stopped itself.
-    """
-
-
-def _pylibfranka():
-    try:
-        import pylibfranka  # lazy and optional: the franka extra
-    except ImportError:
-        raise FondueError("the franka backend needs pylibfranka: pip install 'fondue-cli[franka]' "
-                          "(pylibfranka 0.21.3, libfranka's Python binding)", exit_code=1) from None
-    return pylibfranka
-
-
-def is_loopback(address: str) -> bool:
-    """Whether ``address`` (an IP or a host name) is this machine's loopback."""
-    try:
-        return ipaddress.ip_address(address).is_loopback
-    except ValueError:
-        pass
-    try:
-        return all(ipaddress.ip_address(info[4][0]).is_loopback
-                   for info in socket.getaddrinfo(address, None, socket.AF_INET))
-    except (OSError, ValueError):
-        return False
-
-
-def _reflex_errors(message: str) -> list[str]:
-    m = re.search(r"\[([^\]]*)\]", message)
-    if not m:
-        return []
-    return [e.strip().strip('"') for e in m.group(1).split(",") if e.strip()]
-
-
-def _one_line(message) -> str:
-    """libfranka's message on one line, without its ``libfranka:`` prefixes."""
-    text = " ".join(str(message).split())
-    while text.lower().startswith("libfranka:"):
-        text = text[len("libfranka:"):].strip()
-    return text
-
-
 @dataclass
 class _Arm:
-    """One robot: its connection, state cache, command path and timing arrays."""
+    """One robot: its connection, state cache and command path."""
 
     index: int
     name: str
     address: str
     model: PandaModel
+    limits: CommandLimits
     data: Any = None
     robot: Any = None
     ctrl: Any = None
@@ -152,14 +103,7 @@ class _Arm:
     dq: np.ndarray = field(default_factory=lambda: np.zeros(7))
     tau: np.ndarray = field(default_factory=lambda: np.zeros(7))
     g: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    tau_total: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    tau_d: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    v: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    v_prev: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    a_prev: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    scratch: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    lo: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    hi: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    damping: np.ndarray = field(default_factory=lambda: np.zeros(7))  # the wind-down's torque
     command: Any = None
     answered: bool = False  # the state last read has been answered by a command
     t_read: float = 0.0  # when it came (perf_counter)
@@ -196,30 +140,15 @@ class FrankaBackend:
         self._log = log or (lambda line: None)
         self.recover_on_start = recover
         self.check_mounting = check_mounting
-        if realtime not in ("auto", "enforce", "ignore"):
-            raise ValueError(realtime)
-        loop = all(is_loopback(a) for a in robots.values())
-        if realtime == "auto":
-            self.realtime = "ignore" if loop else "enforce"
-            self.realtime_why = "loopback address: the emulator" if loop else "robot on the network"
-        else:
-            self.realtime = realtime
-            self.realtime_why = "--realtime " + realtime
-        self.arms = [_Arm(i, n, a, models[n]) for i, (n, a) in enumerate(robots.items())]
+        self.realtime, self.realtime_why = scheduling(realtime, robots.values())
+        self.arms = [_Arm(i, n, a, models[n], CommandLimits(self.dt)) for i, (n, a) in enumerate(robots.items())]
         for a in self.arms:
             a.data = a.model.model.createData()
         self._t = 0.0
         self._running = False
         self._closed = False
         self.fault: RobotFault | None = None
-        self._steps = 0
-        self._cap = int(capacity)
-        n = len(self.arms)
-        self._period_ms = np.zeros((self._cap, n), np.int16)
-        self._success = np.zeros((self._cap, n), np.float32)
-        self._compute = np.zeros((self._cap, n), np.float64)
-        self._cycle = np.zeros(self._cap, np.float64)
-        self._limits()
+        self._timing = CycleTimes(len(self.arms), capacity)
         self._wd = Watchdog()
         try:
             self._connect(probe_timeout)
@@ -229,18 +158,8 @@ class FrankaBackend:
 
     # ------------------------------------------------------------------ connection
 
-    def _limits(self) -> None:
-        self.tau_max = np.asarray(panda.TAU_MAX, float)
-        self.dtau = np.asarray(panda.DTAU_MAX, float) * self.dt
-        self.v_max = VELOCITY_MARGIN * np.asarray(panda.DQ_MAX, float)
-        self.a_max = VELOCITY_MARGIN * np.asarray(panda.DDQ_MAX, float)
-        self.j_step = VELOCITY_MARGIN * np.asarray(panda.DDDQ_MAX, float) * self.dt
-        margin = 0.01
-        self.q_lo = np.asarray(panda.Q_MIN, float) + margin
-        self.q_hi = np.asarray(panda.Q_MAX, float) - margin
-
     def _connect(self, probe_timeout: float) -> None:
-        fr = _pylibfranka()
+        fr = pylibfranka()
         rt = fr.RealtimeConfig.kEnforce if self.realtime == "enforce" else fr.RealtimeConfig.kIgnore
         for a in self.arms:
             who = f"arm '{a.name}' ({a.address})"
@@ -256,22 +175,22 @@ class FrankaBackend:
                     "that matches the robot's system version (Franka's compatibility table), or "
                     "update the robot", exit_code=1)
             a.slot = self._wd.slot(who)
-            before = set(_tcp_fds(a.address))
+            before = set(tcp_fds(a.address))
             self._wd.arm(a.slot, TIMEOUT_CONNECT)
             try:
                 a.robot = fr.Robot(a.address, rt)
             except fr.RealtimeException as e:
                 raise FondueError(
                     f"{who}: real-time scheduling is enforced ({self.realtime_why}) and libfranka "
-                    f"could not get it ({_one_line(e)}): run on a PREEMPT_RT kernel as a user allowed real-time "
+                    f"could not get it ({one_line(e)}): run on a PREEMPT_RT kernel as a user allowed real-time "
                     "priority (docs/franka.md), or pass --realtime ignore to run without it "
                     "(cycles may then be missed)", exit_code=1) from None
             except (fr.NetworkException, fr.FrankaException, RuntimeError) as e:
-                raise FondueError(f"{who}: libfranka could not connect: {_one_line(e)}",
+                raise FondueError(f"{who}: libfranka could not connect: {one_line(e)}",
                                   exit_code=1) from None
             finally:
                 self._wd.disarm(a.slot)
-            new = [fd for fd in _tcp_fds(a.address) if fd not in before]
+            new = [fd for fd in tcp_fds(a.address) if fd not in before]
             if new:
                 a.tcp_fd = new[0]
                 self._wd.register(a.slot, new[0])
@@ -293,7 +212,7 @@ class FrankaBackend:
 
     def _prepare(self, a: _Arm) -> None:
         """Check one arm before moving it and configure it (see the module docstring)."""
-        fr = _pylibfranka()
+        fr = pylibfranka()
         who = f"arm '{a.name}' ({a.address})"
         st = self._call(a, "reading the state", a.robot.read_once)
         mode = st.robot_mode
@@ -399,24 +318,15 @@ class FrankaBackend:
         a.success = st.control_command_success_rate
         a.answered = False
         ms = int(period.to_sec() * 1000.0 + 0.5)
-        k = self._steps
-        if k >= self._cap:
-            self._grow()
-        self._period_ms[k, a.index] = ms
-        self._success[k, a.index] = a.success
-        if a.index == 0:
-            self._cycle[k] = now - a.t_read if a.t_read > 0.0 else 0.0
-            if ms > 1:  # missed cycles: the robot's time went on (step() counted one)
-                self._t += (ms - 1) * self.dt
+        self._timing.state(a.index, ms, a.success, now - a.t_read if a.t_read > 0.0 else 0.0)
+        if a.index == 0 and ms > 1:  # missed cycles: the robot's time went on (step() counted one)
+            self._t += (ms - 1) * self.dt
         a.t_read = now
 
     def _send(self, a: _Arm) -> None:
         """``writeOnce`` of the arm's command (the work since its state came is timed)."""
         wd = self._wd
-        k = self._steps
-        if k >= self._cap:
-            self._grow()
-        self._compute[k, a.index] = _clock() - a.t_read
+        self._timing.command(a.index, _clock() - a.t_read)
         wd.arm(a.slot, TIMEOUT_CYCLE)
         try:
             a.ctrl.writeOnce(a.command)
@@ -427,47 +337,19 @@ class FrankaBackend:
         a.answered = True
 
     def _torque(self, a: _Arm, tau: np.ndarray) -> None:
-        """τ_d = clip(τ, ±τ_max) − g(q), changed by at most 1000 N m/s · dt."""
-        np.clip(tau, -self.tau_max, self.tau_max, out=a.tau_total)
-        np.subtract(a.tau_total, self._gravity(a, a.q), out=a.scratch)
-        np.subtract(a.tau_d, self.dtau, out=a.lo)
-        np.add(a.tau_d, self.dtau, out=a.hi)
-        np.clip(a.scratch, a.lo, a.hi, out=a.tau_d)
-        a.command.tau_J = a.tau_d
+        """τ within the Panda's torque limits, the robot's gravity taken out (:mod:`.franka_limits`)."""
+        a.command.tau_J = a.limits.torque(tau, self._gravity(a, a.q))
 
     def _velocity(self, a: _Arm, dq: np.ndarray) -> None:
-        """q̇_c within 95 % of the velocity, acceleration and jerk limits, and slow enough near a
-        position limit to stop before it (v ≤ √(2 a_max d))."""
-        dt = self.dt
-        np.subtract(self.q_hi, a.q, out=a.hi)
-        np.maximum(a.hi, 0.0, out=a.hi)
-        a.hi *= 2.0 * self.a_max
-        np.sqrt(a.hi, out=a.hi)
-        np.minimum(a.hi, self.v_max, out=a.hi)
-        np.subtract(a.q, self.q_lo, out=a.lo)
-        np.maximum(a.lo, 0.0, out=a.lo)
-        a.lo *= 2.0 * self.a_max
-        np.sqrt(a.lo, out=a.lo)
-        np.minimum(a.lo, self.v_max, out=a.lo)
-        np.negative(a.lo, out=a.lo)
-        np.clip(dq, a.lo, a.hi, out=a.v)
-        # acceleration, within the jerk limit of the previous one
-        np.subtract(a.v, a.v_prev, out=a.scratch)
-        a.scratch /= dt
-        np.clip(a.scratch, a.a_prev - self.j_step, a.a_prev + self.j_step, out=a.scratch)
-        np.clip(a.scratch, -self.a_max, self.a_max, out=a.scratch)
-        np.multiply(a.scratch, dt, out=a.v)
-        a.v += a.v_prev
-        a.a_prev[:] = a.scratch
-        a.v_prev[:] = a.v
-        a.command.dq = a.v
+        """q̇ within the Panda's velocity, acceleration and jerk limits (:mod:`.franka_limits`)."""
+        a.command.dq = a.limits.velocity(a.q, dq)
 
     def step(self) -> None:
         """One control period: the commands are out (:meth:`write`); the next :meth:`read` of
         each arm waits for its next state."""
         self._t += self.dt
         if self._running:
-            self._steps += 1
+            self._timing.advance()
 
     def contact(self) -> Contact | None:
         return None  # the robot's own collision detection reflexes (RobotFault)
@@ -499,7 +381,7 @@ class FrankaBackend:
     def _start(self, mode: int) -> None:
         """Start the motion of every arm in ``mode``, then read each one's state (the first
         command answers it, as libfranka's read-then-write loop does)."""
-        fr = _pylibfranka()
+        fr = pylibfranka()
         # no cyclic garbage collection during the motion: a full collection can take tens of
         # milliseconds (20 missed commands stop the robot); reference counting goes on
         self._gc_was_enabled = gc.isenabled()
@@ -522,9 +404,7 @@ class FrankaBackend:
             self._cache(a, st)
             a.t_read = _clock()
             a.answered = False
-            a.tau_d[:] = 0.0  # the robot's torque command before the motion
-            a.v_prev[:] = 0.0
-            a.a_prev[:] = 0.0
+            a.limits.reset()  # the robot's command before the motion
         self._running = True
 
     def _wind_down(self, seconds: float = 1.0) -> None:
@@ -534,7 +414,7 @@ class FrankaBackend:
         zero = np.zeros(7)
         for _ in range(int(seconds / self.dt)):
             live = [a for a in live if not a.faulted]
-            if not live or all(np.abs(a.dq).max() < 1e-3 and (a.mode == TORQUE or np.abs(a.v_prev).max() < 1e-6)
+            if not live or all(np.abs(a.dq).max() < 1e-3 and (a.mode == TORQUE or np.abs(a.limits.v_prev).max() < 1e-6)
                                for a in live):
                 return
             for a in live:
@@ -542,8 +422,8 @@ class FrankaBackend:
                     if a.answered:
                         self._read_once(a)
                     if a.mode == TORQUE:
-                        a.scratch[:] = self._gravity(a, a.q) - 20.0 * (a.model.limits.tau_max / 87.0) * a.dq
-                        self._torque(a, a.scratch)
+                        a.damping[:] = self._gravity(a, a.q) - 20.0 * (a.model.limits.tau_max / 87.0) * a.dq
+                        self._torque(a, a.damping)
                     else:
                         self._velocity(a, zero)
                     self._send(a)
@@ -609,65 +489,15 @@ class FrankaBackend:
         np.copyto(a.g, pin.computeGeneralizedGravity(a.model.model, a.data, q))
         return a.g
 
-    def _grow(self) -> None:
-        self._cap *= 2
-        for name in ("_period_ms", "_success", "_compute", "_cycle"):
-            old = getattr(self, name)
-            new = np.zeros((self._cap,) + old.shape[1:], old.dtype)
-            new[: len(old)] = old
-            setattr(self, name, new)
-
     def _fault(self, a: _Arm, exc: Exception, what: str, timeout: float, record: bool = True) -> RobotFault:
-        """The exception of a pylibfranka call as a :class:`RobotFault` (robot's words kept)."""
-        fr = _pylibfranka()
-        msg = _one_line(exc)
-        who = f"arm '{a.name}' ({a.address})"
-        t = self._t
-        when = f" at t = {t:.3f} s" if self._running else ""
-        tripped = a.slot >= 0 and self._wd.tripped(a.slot)
-        if tripped:
-            kind = "timeout"
-            text = (f"{who}: the robot did not answer ({what}){when} within {timeout:g} s; fondue "
-                    "closed the connection. Check the robot in Desk (is FCI still active, an "
-                    "error?), the network cable, and that no other client uses the robot")
-        elif isinstance(exc, fr.ControlException) and "reflex" in msg.lower():
-            kind = "reflex"
-            errors = _reflex_errors(msg) or self._last_motion_errors(a)
-            reason = ", ".join(errors) or "no reason given"
-            text = (f"{who}: the robot stopped the motion by a reflex{when}: {reason} "
-                    f"(libfranka: {msg}). {_reflex_hint(errors)}; run with --recover to clear "
-                    "the reflex automatically afterwards")
-            f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg,
-                           errors=errors, t=t, stopped=True)
-            a.faulted = True
-            if record and self.fault is None:
-                self.fault = f
-            return f
-        elif isinstance(exc, fr.NetworkException):
-            kind = "network"
-            peer_closed = (a.slot >= 0 and self._wd.peer_closed(a.slot)) or _peer_closed(a.tcp_fd)
-            low = msg.lower()
-            if peer_closed or "server closed connection" in low:
-                cause = "the robot closed the connection"
-            elif "udp receive" in low and "timeout" in low:
-                cause = "the robot stopped sending its state (none for 1 s)"
-            elif "interrupted" in low or "closed" in low or "reset" in low:
-                cause = "the connection to the robot was lost"
-            else:
-                cause = "a network error"
-            text = (f"{who}: {cause} while {what}{when} (libfranka: {msg}). The robot stops "
-                    "by itself when commands stop coming; check the network cable, the robot (Desk) "
-                    "and that nothing else loads this computer's network")
-        elif isinstance(exc, fr.CommandException):
-            kind = "command"
-            text = f"{who}: the robot refused {what}: {msg}"
-        elif isinstance(exc, fr.ControlException):
-            kind = "control"
-            text = f"{who}: the motion was aborted while {what}{when}: {msg}"
-        else:
-            kind = "error"
-            text = f"{who}: {what} failed: {type(exc).__name__}: {msg}"
-        f = RobotFault(text, arm=a.name, address=a.address, kind=kind, robot_message=msg, t=t)
+        """The exception of a pylibfranka call as a :class:`RobotFault` (robot's words kept,
+        :func:`.franka_fault.robot_fault`); the arm has faulted, and (``record``) the backend
+        with it unless it had already."""
+        f = robot_fault(pylibfranka(), exc, arm=a.name, address=a.address, what=what, t=self._t,
+                        running=self._running, timeout=timeout,
+                        tripped=a.slot >= 0 and self._wd.tripped(a.slot),
+                        peer_closed=lambda: (a.slot >= 0 and self._wd.peer_closed(a.slot)) or peer_closed(a.tcp_fd),
+                        last_errors=lambda: self._last_motion_errors(a))
         a.faulted = True
         if record and self.fault is None:
             self.fault = f
@@ -680,7 +510,7 @@ class FrankaBackend:
         self._wd.arm(a.slot, 1.0)
         try:
             st = a.robot.read_once()
-            return _reflex_errors(str(st.last_motion_errors))
+            return reflex_errors(str(st.last_motion_errors))
         except Exception:  # only a better message was at stake
             return []
         finally:
@@ -692,45 +522,12 @@ class FrankaBackend:
     def cycle_times(self) -> np.ndarray:
         """Seconds from each cycle's state to the next (arm 0), one per step of the motion so
         far (0 for the first); a read-only view."""
-        view = self._cycle[: self._steps]
-        view.flags.writeable = False
-        return view
+        return self._timing.cycle_times
 
     def realtime_figures(self, steps: slice | None = None) -> dict[str, Any]:
-        """Cycle-time distribution, missed cycles and the robot's command success rate."""
-        n = self._steps
-        sl = steps or slice(0, n)
-        cycle = self._cycle[:n][sl]
-        cycle = cycle[cycle > 0.0] * 1e6
-        compute = self._compute[:n][sl].reshape(-1) * 1e6  # per arm and cycle
-        period = self._period_ms[:n][sl]
-        success = self._success[:n][sl]
-
-        def stats(x: np.ndarray) -> dict[str, float | None]:
-            if x.size == 0:
-                return {"median": None, "p99": None, "max": None}
-            return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
-                    "max": float(np.max(x))}
-
-        missed = {}
-        rate = {}
-        for a in self.arms:
-            p = period[:, a.index].astype(np.int64)
-            missed[a.name] = int(np.maximum(p[1:] - 1, 0).sum()) if len(p) > 1 else 0
-            s = success[:, a.index]
-            rate[a.name] = {"min": float(s.min()) if s.size else None,
-                            "final": float(s[-1]) if s.size else None}
-        return {
-            "scheduling": self.realtime,
-            "scheduling_why": self.realtime_why,
-            "cycles": int(period.shape[0]),
-            "cycle_us": stats(cycle),
-            "compute_us": stats(compute),
-            "budget_us": BUDGET_S * 1e6,
-            "over_budget_cycles": int((compute > BUDGET_S * 1e6).sum()),
-            "missed_cycles": missed,
-            "command_success_rate": rate,
-        }
+        """Cycle-time distribution, missed cycles and the robot's command success rate
+        (:meth:`.franka_timing.CycleTimes.realtime_figures`)."""
+        return self._timing.realtime_figures(self.arm_names, self.realtime, self.realtime_why, steps)
 
     def robots_figures(self) -> dict[str, Any]:
         return {a.name: {"address": a.address, "fci_protocol": a.server_version,
@@ -741,34 +538,3 @@ class FrankaBackend:
 
 def _vec(v) -> str:
     return ", ".join(f"{float(x):.2f}" for x in v)
-
-
-def _reflex_hint(errors: list[str]) -> str:
-    e = set(errors)
-    if "communication_constraints_violation" in e:
-        return ("Commands came too late or not at all (20 missed in a row): use a real-time kernel, "
-                "a direct cable, and keep the computer otherwise idle")
-    if "tau_J_range_violation" in e or "controller_torque_discontinuity" in e:
-        return "The commanded torque was beyond what the robot accepts: make the task slower or smaller"
-    if e & {"cartesian_reflex", "joint_reflex"}:
-        return "The robot felt a collision (external force above the thresholds): clear the way"
-    if e & {"joint_position_limits_violation", "joint_velocity_violation"}:
-        return "A joint reached its limit: move the goal or the constraints away from the edge"
-    if any(x.startswith("joint_motion_generator") for x in e):
-        return "The joint velocity command was not smooth enough for the robot"
-    return "See Franka's documentation of these errors"
-
-
-def _peer_closed(fd: int) -> bool:
-    """Whether the robot closed the TCP connection first (libfranka may close its side later)."""
-    if fd < 0:
-        return False
-    return tcp_state(fd) in ("CLOSE_WAIT", "LAST_ACK", "CLOSING")
-
-
-def _tcp_fds(address: str) -> list[int]:
-    try:
-        ip = socket.gethostbyname(address)
-    except OSError:
-        return []
-    return robot_sockets(ip)

@@ -122,7 +122,8 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     if status == FAIL:
         return out, checks
     # libfranka itself: connect, model, (motion)
-    from fondue_cli.backends.franka import FrankaBackend, RobotFault
+    from fondue_cli.backends.franka import FrankaBackend
+    from fondue_cli.backends.franka_fault import RobotFault
     from fondue_cli.robot.model import PandaModel
 
     model = PandaModel()
@@ -157,7 +158,7 @@ def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
-    from fondue_cli.backends.franka import RobotFault
+    from fondue_cli.backends.franka_fault import RobotFault
     from fondue_cli.robot import panda
     from fondue_cli.tracking.joint_path import JointPath
 
@@ -258,7 +259,7 @@ def check(backend: str, robots: tuple[str, ...], realtime: str, recover: bool, n
     robot's surroundings clear and the user stop at hand.
     """
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
-    from fondue_cli.backends.franka import is_loopback
+    from fondue_cli.backends.franka_link import is_loopback
 
     parsed = []
     for i, spec in enumerate(robots):

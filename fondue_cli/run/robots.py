@@ -3,7 +3,7 @@
 :func:`run_on_robots` connects to the robots (:class:`~fondue_cli.backends.franka.FrankaBackend`),
 runs the task with :func:`~.loop.run_task` like any backend, then closes the connection (the
 arms that still move are wound down and their motions finished) and reports. A
-:class:`~fondue_cli.backends.franka.RobotFault` during the run (a reflex, a lost connection,
+:class:`~fondue_cli.backends.franka_fault.RobotFault` during the run (a reflex, a lost connection,
 a silent robot) or Ctrl-C ends it as its :class:`~.outcome.Outcome`: the record up to then is
 kept, logged and reported, and with ``recover`` the faulted arm's reflex is cleared
 afterwards. A fault before the motion (reaching the robots, reading them, planning) has
