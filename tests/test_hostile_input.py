@@ -42,6 +42,8 @@ CASES = {
                        "NUL"),
     "deep-sequence": (HEAD + "x: " + "[" * 494 + "]" * 494 + "\n", "4:", "nested deeper than"),
     "deep-mapping": (_deep_mapping(491), None, "nested deeper than"),
+    # deeper than PyYAML's own flow limit (6.0.5 and later refuse it in the scanner)
+    "deep-sequence-5000": (HEAD + "x: " + "[" * 5000 + "]" * 5000 + "\n", "4:", "nested deeper than"),
     "self-alias": (HEAD + "x: &a [*a]\n", "4:4", "refers to a list or mapping that contains it"),
     "alias-bomb-7": (_bomb(7), None, "once its aliases are expanded"),
     "alias-bomb-9": (_bomb(9), None, "once its aliases are expanded"),

@@ -210,20 +210,27 @@ def _check_nesting(text: str, file: str) -> bool:
     """Walk the parser's events (not recursive) and refuse nesting deeper than MAX_DEPTH.
 
     Returns False when the fast parser finds the text invalid (the careful one then says
-    why, with its own message)."""
+    why, with its own message). PyYAML 6.0.5 and later refuse deep flow nesting in the
+    scanner itself, before the events reach this walk: that refusal is reported here too,
+    at the scanner's mark (the careful parser would recurse before it got there)."""
     depth = 0
     loader = _FAST(text)
+    hint = "a task file needs a few levels; check the brackets"
+    too_deep = f"lists and mappings are nested deeper than fondue reads ({MAX_DEPTH} levels)"
     try:
         while loader.check_event():
             event = loader.get_event()
             if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
                 depth += 1
                 if depth > MAX_DEPTH:
-                    raise FondueError([Diagnostic(
-                        f"lists and mappings are nested deeper than fondue reads ({MAX_DEPTH} levels)",
-                        _mark(file, event), "a task file needs a few levels; check the brackets")])
+                    raise FondueError([Diagnostic(too_deep, _mark(file, event), hint)])
             elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
                 depth -= 1
+    except yaml.MarkedYAMLError as err:
+        m = err.problem_mark
+        if m is not None and "nesting depth" in (err.problem or ""):
+            raise FondueError([Diagnostic(too_deep, Mark(file, m.line + 1, m.column + 1), hint)]) from None
+        return False
     except yaml.YAMLError:
         return False
     finally:
