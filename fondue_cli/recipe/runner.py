@@ -22,6 +22,7 @@ from fondue_cli.errors import Diagnostics, FondueError
 from fondue_cli.exceptions import ExpressionError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import Event
+from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
 from fondue_cli.recipe.world import RecipeWorld
@@ -83,7 +84,7 @@ class RecipeRunner:
                        arm_models(_placeholder_task(recipe), model_error, seed).items()}
         self.result = RecipeResult(recipe)
         self.t0 = world.time
-        self._plans: dict[tuple, object] = {}  # repeated motions from the same place: one plan
+        self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
 
     # ------------------------------------------------------------------ the world's state
 
