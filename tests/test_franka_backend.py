@@ -84,7 +84,9 @@ def test_every_example_tracks_like_the_simulator(name):
         assert fp["median"] < sp["median"] + 2e-7, (fp, sp)
         assert fp["max"] < sp["max"] + 4e-5, (fp, sp)
         assert fp["final"] < 1e-6
-        assert f["orientation_error_rad"]["max"] < s["orientation_error_rad"]["max"] + 2e-5
+        # and the orientation within the tracking target (5e-5 rad, README "Tracking") of the
+        # simulator's: the torque-rate limit's transient at the start turns the hand by ~2e-5 rad
+        assert f["orientation_error_rad"]["max"] < s["orientation_error_rad"]["max"] + 5e-5
         assert f["peak_torque_fraction"] == pytest.approx(s["peak_torque_fraction"], abs=0.02)
         rt = r["realtime"]
         assert rt["missed_cycles"][arm] == 0  # lockstep: the robot waits for every command
