@@ -36,17 +36,19 @@ def test_run_prints_the_figures_and_writes_the_report(run_cli, tmp_path):
 
 
 def test_a_stopped_run_exits_4_with_the_reason(run_cli, tmp_path):
+    # a wall in the path no longer stops a run: the whole-arm plan refuses it (exit 3) or goes
+    # around it (tests/test_whole_arm.py); a tracking-error bound tighter than 10 % model error
+    # allows still does
     text = (TASKS / "reach.yaml").read_text().replace(
-        "tracking:",
-        "objects:\n  wall: {position: [0.45, 0.12, 0.35], shape: {box: {size: [0.05, 0.3, 0.3]}}}\ntracking:")
-    task = tmp_path / "blocked.yaml"
+        "  controller: osc", "  controller: osc\n  max_position_error: 1.0e-6")
+    task = tmp_path / "tight.yaml"
     task.write_text(text)
     report_file = tmp_path / "run.json"
-    r = run_cli("run", str(task), "--report", str(report_file))
+    r = run_cli("run", str(task), "--model-error", "0.1", "--report", str(report_file))
     assert r.code == 4
-    assert "run stopped" in r.err and "wall" in r.err and "Traceback" not in r.err
+    assert "run stopped" in r.err and "tracking error" in r.err and "Traceback" not in r.err
     rep = json.loads(report_file.read_text())
-    assert rep["ok"] is False and rep["stopped"] is True and "wall" in rep["reason"]
+    assert rep["ok"] is False and rep["stopped"] is True and "max_position_error" in rep["reason"]
 
 
 def test_bad_options_are_user_errors(run_cli, tmp_path):

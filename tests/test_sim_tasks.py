@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.backends.sim import WATCH_REACH, ArmSpec, SimBackend
 from fondue_cli.errors import FondueError
 from fondue_cli.logs.record import HOLD, TRACK
 from fondue_cli.run.loop import run_task
@@ -74,8 +74,10 @@ def test_every_example_task_runs_with_every_controller(example_runs):
         assert (rec.arrays()["phase"] == TRACK).sum() == result.plan.arms[arm].samples.t.size
         # the simulator's closest points (meshes) never below the planned clearance (capsules,
         # which contain them) minus the stated bound between samples and 1 mm of tracking
+        # (absent: nothing came within the watch's reach, WATCH_REACH; docs/run-report.md)
         c = report["clearance"]
-        assert c["simulated_min_m"] >= min(c["planned_min_m"], 0.02) - c["between_samples_m"] - 1e-3, (name, c)
+        seen = c.get("simulated_min_m", WATCH_REACH)
+        assert seen >= min(c["planned_min_m"], 0.02) - c["between_samples_m"] - 1e-3, (name, c)
     # vase: joints 1 and 3 line up as joint 2 crosses 0; ik's posture no longer drives them
     # to their velocity limit (it did, with the M-weighted nullspace: 655 µm)
     vase = runs["vase"][1]["arms"]["right"]
