@@ -13,7 +13,7 @@ import pytest
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.recipe.report import build_recipe_report
 from fondue_cli.recipe.runner import RecipeRunner
-from fondue_cli.recipe.sweep import far_away, sweep
+from fondue_cli.recipe.sweep import far_away, perturb
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.task.recipe import load_recipe
 
@@ -27,11 +27,22 @@ def recipe():
     return load_recipe(RECIPE)
 
 
+#: The kitchen of the module's one rollout: the sweep's perturbation of this seed (every movable
+#: object moved up to 3 cm; other seeds also swap the pot for one 5-20 % wider and the bottle
+#: for one 10-30 % taller). `fondue sweep` draws the same kitchens from seed 1 on.
+SEED = 1
+
+
 @pytest.fixture(scope="module")
 def fondue(recipe):
-    """The whole recipe, once for the module: (result, report, world state after it)."""
-    with RecipeWorld(recipe.scene, recipe.env()) as world:
-        result = RecipeRunner(recipe, world).run()
+    """The whole recipe, once for the module's assertions, on a perturbed kitchen:
+    (result, report, world state after it, the perturbation). One rollout, not one on the
+    kitchen as written and another perturbed: each takes a few minutes of the suite's budget
+    (README, Development); the steps of the kitchen as written are run by the tests below."""
+    scene, what = perturb(recipe.scene, SEED)
+    variant = dataclasses.replace(recipe, scene=scene)
+    with RecipeWorld(scene, variant.env()) as world:
+        result = RecipeRunner(variant, world).run()
         report = build_recipe_report(result, world, "osc")
         state = dict(contents={k: dict(v) for k, v in world.state.contents.items()},
                      spilled=dict(world.state.spilled),
@@ -39,11 +50,11 @@ def fondue(recipe):
                      max_temperature=world.state.max_temperature["pot_temperature"],
                      pot=world.poses["caquelon"][0].copy(), serving=world.poses["serving_place"][0].copy(),
                      held=dict(world.held))
-    return result, report, state
+    return result, report, state, what
 
 
 def test_the_fondue_is_made(fondue, recipe):
-    result, report, state = fondue
+    result, report, state, _ = fondue
     assert result.ok, result.reason
     persons = recipe.parameters["persons"]
     pot = state["contents"]["caquelon"]
@@ -58,7 +69,7 @@ def test_the_fondue_is_made(fondue, recipe):
 
 
 def test_no_collision_and_no_command_beyond_the_limits(fondue):
-    result, report, _ = fondue
+    result, report, _, _ = fondue
     assert not any(e.kind == "collision" for e in result.events)
     for arm, a in report["arms"].items():
         assert a["peak_torque_fraction"] <= 1.0 + 1e-9, arm
@@ -67,7 +78,7 @@ def test_no_collision_and_no_command_beyond_the_limits(fondue):
 
 
 def test_the_report_follows_the_run_report_spec(fondue):
-    _, report, _ = fondue
+    _, report, _, _ = fondue
     for key in ("fondue", "task", "backend", "controller", "model_error", "ok", "stopped", "reason",
                 "duration_s", "wall_s", "real_time_factor", "control_step_us", "arms", "log", "steps"):
         assert key in report
@@ -124,7 +135,9 @@ def test_an_object_out_of_reach_fails_with_a_reason(recipe):
     assert "cannot reach" in result.reason
 
 
-def test_the_same_recipe_works_on_perturbed_kitchens(recipe):
-    report = sweep(recipe, 1, seed=1)  # one whole perturbed rollout (a sweep's statistics: fondue sweep)
-    assert report["success_rate"] == 1.0, [r["reason"] for r in report["runs"]]
-    assert all(r["perturbation"] != "the scene as written" for r in report["runs"])
+def test_the_same_recipe_works_on_a_perturbed_kitchen(fondue):
+    """The module's rollout ran the unedited recipe in a kitchen other than the one written."""
+    result, _, _, what = fondue
+    assert result.ok, (what.describe(), result.reason)
+    assert len(what.shifts) >= 3, what.describe()  # (this seed swaps neither the pot nor the bottle)
+    assert max(np.hypot(*d) for d in what.shifts.values()) > 0.005, what.describe()
