@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from fondue_cli.backends.sim import ArmSpec, SimBackend
+from fondue_cli.backends.sim import WATCH_REACH, ArmSpec, SimBackend
+from fondue_cli.errors import FondueError
 from fondue_cli.logs.record import HOLD, TRACK
 from fondue_cli.run.loop import run_task
 from fondue_cli.run.report import build_report
@@ -71,6 +72,12 @@ def test_every_example_task_runs_with_every_controller(example_runs):
             assert a["peak_torque_fraction"] <= 1.0 and a["peak_joint_velocity_fraction"] < 0.95
         rec = next(iter(result.record.arms.values()))
         assert (rec.arrays()["phase"] == TRACK).sum() == result.plan.arms[arm].samples.t.size
+        # the simulator's closest points (meshes) never below the planned clearance (capsules,
+        # which contain them) minus the stated bound between samples and 1 mm of tracking
+        # (absent: nothing came within the watch's reach, WATCH_REACH; docs/run-report.md)
+        c = report["clearance"]
+        seen = c.get("simulated_min_m", WATCH_REACH)
+        assert seen >= min(c["planned_min_m"], 0.02) - c["between_samples_m"] - 1e-3, (name, c)
     # vase: joints 1 and 3 line up as joint 2 crosses 0; ik's posture no longer drives them
     # to their velocity limit (it did, with the M-weighted nullspace: 655 µm)
     vase = runs["vase"][1]["arms"]["right"]
@@ -157,7 +164,9 @@ def test_a_push_is_rejected_and_the_arm_returns_to_the_plan(controller):
 def test_saturation_stop_triggers_and_holds_the_arm():
     task = short_task(duration=0.3, goal="[0.45, 0.30, 0.25]",
                       extra="tracking: {max_position_error: 0.5, max_orientation_error: 3.0}")
-    result, report = run(task, "osc")
+    # the whole-arm plan refuses this motion (too fast for the joints); the guard is the safety
+    # net for what a plan cannot foresee, so it is tested on the Cartesian plan alone
+    result, report = run(task, "osc", whole_arm=False)
     assert result.stopped and result.stop_kind in {"saturation", "joint_velocity_limit"}, report["reason"]
     assert not report["ok"] and report["reason"]
     assert held_still(result)
@@ -182,7 +191,11 @@ def test_collision_stop_triggers_and_holds_the_arm():
     text = SHORT.format(duration=1.5, goal="[0.45, 0.15, 0.35]", extra="").replace(
         "planner:", extra + "planner:")
     task = load_task_text(text, "blocked.yaml")
-    result, report = run(task, "osc")
+    # the whole-arm plan refuses this task, naming the block (its goal is beside it) ...
+    with pytest.raises(FondueError, match="object 'block'"):
+        run(task, "osc")
+    # ... the simulator's collision stop is the safety net for what a plan cannot foresee
+    result, report = run(task, "osc", whole_arm=False)
     assert result.stop_kind == "collision", report["reason"]
     assert "block" in report["reason"]
     assert held_still(result)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.planning.joint_figures import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.report import ItemReport
 
@@ -28,6 +29,32 @@ def _detail(r: ItemReport) -> str:
     if "max_off_line_m" in d:
         parts.append(f"off the axis line <= {d['max_off_line_m']:.1e} m")
     return ", ".join(parts)
+
+
+def joint_line(jt: JointTrajectory) -> str:
+    """The joints' figures: peak speed and acceleration (fractions of the limits), the
+    nearest position limit (fraction of the joint's range), the singularity margin."""
+    sp, acc, jerk, lim = jt.peak_speed, jt.peak_acceleration, jt.peak_jerk, jt.limit_margin
+    return (f"joints: peak speed {sp[0] * 100:.0f} % of the limit (joint {sp[1] + 1} at {sp[2]:.2f} s), "
+            f"acceleration {acc[0] * 100:.0f} %, jerk {jerk[0] * 100:.0f} %, nearest position limit "
+            f"{lim[0] * 100:.0f} % of the range away (joint {lim[1] + 1} at {lim[2]:.2f} s), "
+            f"smallest singular value {jt.min_singular_value[0]:.3f}")
+
+
+def _pair(pair: tuple[str, str]) -> str:
+    return f"{pair[0]} – {pair[1]}"
+
+
+def clearance_line(c, arm: str) -> str:
+    """An arm's closest pair with the scene or the other arms, and with its own links."""
+    parts = []
+    if arm in c.per_arm:
+        d, pair, t = c.per_arm[arm]
+        parts.append(f"closest {_pair(pair)}: {d * 100:.1f} cm at {t:.2f} s")
+    if arm in c.self_collision:
+        d, pair, t = c.self_collision[arm]
+        parts.append(f"own links {pair[0].split()[-1]} – {pair[1].split()[-1]} {d * 1000:.1f} mm")
+    return "clearance: " + ("; ".join(parts) if parts else "nothing near")
 
 
 def plan_summary(plan: Plan) -> str:
@@ -55,6 +82,10 @@ def plan_summary(plan: Plan) -> str:
             f"               rotation {np.degrees(turned):.1f} deg, peak angular speed {wpeak:.3f} rad/s, "
             f"goal orientation error {goal.details.get('orientation_error_rad', 0.0):.1e} rad{how}"
         )
+        if plan.joints is not None:
+            lines.append("               " + joint_line(plan.joints[name]))
+        if plan.collision is not None:
+            lines.append("               " + clearance_line(plan.collision, name))
     if plan.constraints:
         lines.append("  constraints:")
         lines.append(f"    {'#':>2}  {'type':<15} {'arms':<12} {'time':<17} {'residual':>9}  ok   line  notes")
@@ -66,6 +97,13 @@ def plan_summary(plan: Plan) -> str:
             )
     else:
         lines.append("  constraints: none")
+    c = plan.collision
+    if c is not None:
+        moved = (f"; the hands' path moved {c.hand_rounds} time{'s' if c.hand_rounds != 1 else ''} to keep clear"
+                 if c.hand_rounds else "")
+        lines.append(f"  collision: {c.pairs} pairs checked at every sample, closest {_pair(c.pair)} "
+                     f"{c.min_distance * 100:.2f} cm at {c.t:.3f} s (clearance {c.clearance * 100:.1f} cm); "
+                     f"between samples at most {c.between_samples * 1000:.2f} mm less{moved}")
     sv = plan.solver
     lines.append(
         f"  solver: Clarabel, {sv.form} QP, {sv.status}, {sv.iterations} iterations in "

@@ -13,9 +13,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from fondue_cli.errors import Diagnostic, FondueError
-from fondue_cli.exceptions import PlanFailed, PlanInfeasible
+from fondue_cli.exceptions import JointPlanError, PlanFailed, PlanInfeasible
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.planning import orientation as ori
+from fondue_cli.planning.clearance import (
+    SceneClearance,
+    between_samples,
+    object_clearances,
+    scene_model,
+    task_clearance,
+)
+from fondue_cli.planning.constraints import HandRow
+from fondue_cli.planning.hand_clearance import WITH_LINK6, clearance_rows, hand_rotations
+from fondue_cli.planning.joint_figures import JointTrajectory
+from fondue_cli.planning.joint_samples import HandPath
+from fondue_cli.planning.joint_sqp import JointPlanStats
+from fondue_cli.planning.joints import plan_joints, roll_out
 from fondue_cli.planning.position import GroupPlan, arm_groups, plan_group, timeline
 from fondue_cli.planning.report import (
     ItemReport,
@@ -27,6 +40,8 @@ from fondue_cli.planning.report import (
 )
 from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.upsample import knot_velocity, upsample
+from fondue_cli.robot.model import PandaModel
+from fondue_cli.robot.panda import READY_Q
 from fondue_cli.task import model as m
 
 
@@ -85,6 +100,9 @@ class Plan:
     orientation: dict[str, ori.ArmOrientation] | None = None  # per arm, with steps and seconds
     orientation_method: str = "sqp"
     orientation_cost: float = 0.0  # control_weight * sum ||a_k||^2 (or ||w_k||^2)
+    joints: dict[str, JointTrajectory] | None = None  # per arm (None: a Cartesian plan only)
+    joint_stats: JointPlanStats | None = None
+    collision: CollisionReport | None = None  # the planned bodies' closest pairs
 
     @property
     def constraints(self) -> list[ItemReport]:
@@ -95,19 +113,131 @@ class Plan:
         return all(r.satisfied for r in self.items)
 
 
-def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> Plan:
+#: Rounds of hand-path changes: plan the hands, plan the joints, add the clearances the
+#: joints could not keep to the hands' QP, again.
+HAND_ROUNDS = 5
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """How close the planned bodies come (every checked pair, every control sample).
+
+    ``min_distance`` (m) of ``pair`` at ``t`` (s): the closest pair of the plan, ``clearance``
+    (m) the clearance that pair keeps; ``between_samples`` (m) how far a distance can dip
+    between two samples below the smaller of theirs
+    (:func:`fondue_cli.planning.clearance.between_samples`); ``per_arm``: each arm's closest
+    pair with anything but itself (the scene, the table, the other arms: distance, pair,
+    t), and ``self_collision`` its two closest links of its own (capsules may touch, not
+    overlap: clearance 0); ``hand_rounds`` how many times the hands' path was changed to
+    keep clear; ``pairs`` how many pairs were checked.
+    """
+
+    min_distance: float
+    pair: tuple[str, str]
+    t: float
+    clearance: float
+    between_samples: float
+    per_arm: dict[str, tuple[float, tuple[str, str], float]]
+    self_collision: dict[str, tuple[float, tuple[str, str], float]]
+    hand_rounds: int
+    pairs: int
+
+
+def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
+              joints: bool = True, starts: dict[str, np.ndarray] | None = None,
+              fixed_starts: frozenset[str] | set[str] = frozenset(),
+              scene: SceneClearance | None = None) -> Plan:
     """Plan every arm of ``task``; raise FondueError if it cannot be planned.
 
     ``form``: the position QP's form (sparse, or the thesis's condensed one);
-    ``orientation``: ``sqp`` (whole-horizon, the default) or the thesis's ``mpc``.
+    ``orientation``: ``sqp`` (whole-horizon, the default) or the thesis's ``mpc``;
+    ``joints``: also plan each arm's joint trajectory (:mod:`.joints`), from ``starts``
+    (per arm a configuration near its start pose; default READY_Q, the home posture) —
+    kept exactly for the arms in ``fixed_starts`` (they are there), and the posture the
+    self-motion keeps near — clear of the scene (``scene``; default: the task's objects
+    and the table, :func:`fondue_cli.planning.clearance.scene_model`).
+
+    The whole-arm plan: the hands' paths (one QP per arm group), then the joints; where
+    the joints cannot keep a pair clear whatever the elbows do, the pair's distance is
+    linearised in the hands' positions at its closest samples — ``d ≈ d₀ + Σ_arm gᵀ δp``,
+    ``gᵀ = ∂d/∂q J⁺`` restricted to translation (the joints' least motion for a hand
+    displacement at fixed orientation) — and ``d₀ + gᵀ δp ≥ c`` joins the hands' QP as a
+    row of its own item (named for the two bodies), up to :data:`HAND_ROUNDS` times. An
+    infeasible hands' QP then names the conflict (the clearance and the goal or via that
+    forces the bodies together) like any other.
     """
     t_start = time.perf_counter()
     orientations = {name: ori.plan_orientation(task, arm, orientation) for name, arm in task.arms.items()}
     rotations = _hand_rotations(task, orientations)
-    groups: list[GroupPlan] = []
-    for group in arm_groups(task):
+    if joints and scene is None:
+        scene = SceneClearance(scene_model(task), task_clearance(task), object_clearances(task))
+    hand_rows: list[HandRow] = []
+    rounds = 0
+    while True:
+        groups, arms, cost = _hands(task, form, orientations, rotations, hand_rows)
+        joint_plans, joint_stats = None, None
+        if not joints:
+            break
+        tl = groups[0].timeline
         try:
-            groups.append(plan_group(task, group, form, rotations))
+            paths, seeds = _hand_paths(task, tl, arms, starts or {})
+            if scene is not None and rounds < HAND_ROUNDS:
+                # what the hands carry, against the scene and each other: the elbows cannot
+                # change those distances, only the hands' path can
+                new = clearance_rows(task, scene, roll_out(paths, seeds, fixed_start=set(fixed_starts)),
+                                     {n: ap.samples.position for n, ap in arms.items()}, hand_rotations(arms))
+                if new:
+                    hand_rows += new
+                    rounds += 1
+                    continue
+            joint_plans, joint_stats = plan_joints(paths, seeds, fixed_start=set(fixed_starts), posture=seeds,
+                                                   clearance=scene, d_min=0.0)
+            break
+        except JointPlanError as err:
+            if err.kind == "clearance" and err.detail.get("q") and scene is not None and rounds < HAND_ROUNDS:
+                # the elbow could not clear it: what link6 and the hand carry moves with the hands' path
+                new = clearance_rows(task, scene, err.detail["q"], {n: ap.samples.position for n, ap in arms.items()},
+                                     hand_rotations(arms), joints=WITH_LINK6)
+                if new:
+                    hand_rows += new
+                    rounds += 1
+                    continue
+            raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
+    tl = groups[0].timeline
+    items = _reports(task, groups, arms, orientations, rotations)
+    stats = [g.stats for g in groups]
+    status = next((s.status for s in stats if s.status != "solved"), "solved")
+    solver = SolverReport(
+        status=status,
+        iterations=sum(s.iterations for s in stats),
+        seconds=sum(s.seconds for s in stats),
+        build_seconds=sum(s.build_seconds for s in stats),
+        form=form,
+        solves=sum(s.solves for s in stats),
+        polished=sum(s.polished for s in stats),
+        variables=sum(s.variables for s in stats),
+        equalities=sum(s.equalities for s in stats),
+        inequalities=sum(s.inequalities for s in stats),
+        groups=[g.arms for g in groups],
+    )
+    o_cost = 0.0
+    for o in orientations.values():
+        ctrl = o.a if o.order == 2 else o.w
+        o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
+    collision = None
+    if joint_plans is not None and scene is not None:
+        collision = collision_report(scene, joint_plans, tl.dt, rounds)
+    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
+                orientations, orientation, o_cost, joint_plans, joint_stats, collision)
+
+
+def _hands(task: m.Task, form: str, orientations, rotations, hand_rows: list[HandRow]
+           ) -> tuple[list[GroupPlan], dict[str, ArmPlan], float]:
+    """The hands' paths: one position QP per arm group, with the hand rows so far."""
+    groups: list[GroupPlan] = []
+    for group in arm_groups(task, [r.arms for r in hand_rows if len(r.arms) > 1]):
+        try:
+            groups.append(plan_group(task, group, form, rotations, hand_rows))
         except PlanInfeasible as err:
             raise FondueError(infeasible_diagnostics(task, err), exit_code=3) from None
         except PlanFailed as err:
@@ -135,29 +265,102 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp") -> P
             samples = Trajectory(t_samples, p, v, a, q_s, w_s, dw_s)
             arms[name] = ArmPlan(name, knots, samples, u)
             cost += task.control_weight * float(np.sum(u * u))
-    arms = {name: arms[name] for name in task.arms}  # the task's order
-    items = _reports(task, groups, arms, orientations, rotations)
-    stats = [g.stats for g in groups]
-    status = next((s.status for s in stats if s.status != "solved"), "solved")
-    solver = SolverReport(
-        status=status,
-        iterations=sum(s.iterations for s in stats),
-        seconds=sum(s.seconds for s in stats),
-        build_seconds=sum(s.build_seconds for s in stats),
-        form=form,
-        solves=sum(s.solves for s in stats),
-        polished=sum(s.polished for s in stats),
-        variables=sum(s.variables for s in stats),
-        equalities=sum(s.equalities for s in stats),
-        inequalities=sum(s.inequalities for s in stats),
-        groups=[g.arms for g in groups],
-    )
-    o_cost = 0.0
-    for o in orientations.values():
-        ctrl = o.a if o.order == 2 else o.w
-        o_cost += task.control_weight * float(np.sum(ctrl * ctrl))
-    return Plan(task, tl, arms, items, solver, cost, time.perf_counter() - t_start,
-                orientations, orientation, o_cost)
+    return groups, {name: arms[name] for name in task.arms}, cost  # the task's order
+
+
+def collision_report(scene: SceneClearance, joints: dict[str, JointTrajectory], dt: float,
+                     rounds: int) -> CollisionReport:
+    """The closest pairs of the planned joints at every sample (:class:`CollisionReport`)."""
+    q = {name: jt.q for name, jt in joints.items()}
+    sw = scene.sweep(q)
+    pairs = scene.model.pairs
+    if not len(pairs):
+        return CollisionReport(float("inf"), ("", ""), 0.0, scene.clearance, 0.0, {}, {}, rounds, 0)
+
+    def closest(cols: list[int]) -> tuple[float, tuple[str, str], float]:
+        sub = sw.distances[:, cols]
+        s, c = np.unravel_index(int(np.argmin(sub)), sub.shape)
+        p = pairs[cols[c]]
+        return float(sub[s, c]), (p.a, p.b), float(s * dt)
+
+    per_arm, own = {}, {}
+    for arm in joints:
+        tag = f"arm '{arm}'"
+        mine = [k for k, p in enumerate(pairs) if p.a.startswith(tag) or p.b.startswith(tag)
+                or p.a.endswith(f"({tag})") or p.b.endswith(f"({tag})")]
+        self_pairs = [k for k in mine if pairs[k].a.startswith(tag) and pairs[k].b.startswith(tag)]
+        others = [k for k in mine if k not in self_pairs]
+        if others:
+            per_arm[arm] = closest(others)
+        if self_pairs:
+            own[arm] = closest(self_pairs)
+    bound = between_samples(scene.model, q, dt)
+    return CollisionReport(float(sw.minimum), (sw.pair.a, sw.pair.b), float(sw.sample * dt),
+                           scene.clearance_of((sw.pair.a, sw.pair.b)), bound, per_arm, own, rounds, len(pairs))
+
+
+def _hand_paths(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: dict[str, np.ndarray]
+                ) -> tuple[dict[str, tuple[PandaModel, HandPath]], dict[str, np.ndarray]]:
+    """The joint stage's inputs: each arm's model and planned hand path, and its seed."""
+    paths, seeds = {}, {}
+    for name, ap in arms.items():
+        arm = task.arms[name]
+        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)))
+        s = ap.samples
+        paths[name] = (model, HandPath(tl.dt, tl.D, s.position, quat.to_matrix(s.orientation),
+                                       s.velocity, s.angular_velocity, tl.order))
+        seeds[name] = np.asarray(starts.get(name, READY_Q), float)
+    return paths, seeds
+
+
+def joint_diagnostics(task: m.Task, err: JointPlanError, then: JointPlanError | None = None) -> list[Diagnostic]:
+    """Why the arm cannot follow the planned path, at the task item nearest in time (the
+    goal, a via, an approach ... that puts the hand where the arm cannot follow); ``then``:
+    what went wrong with the hands' path moved away from it, when that is something else."""
+    near = _nearest_item(task, err.arm, err.t)
+    hint = _JOINT_HINTS.get(err.kind)
+    if then is not None and then is not err:
+        hint = (f"moving the hands' path to keep clear was tried: then {then.message}"
+                + (f"; {hint}" if hint else ""))
+    out = [Diagnostic(err.message, None, hint, task.file)]
+    if near is not None:
+        label, mark = near
+        out.append(Diagnostic(f"nearest target in time: {label}", mark, None, task.file))
+    return out
+
+
+_JOINT_HINTS = {
+    "clearance": "move the object or the targets apart, or give the pair a smaller clearance "
+                 "(planner.clearance, or the object's own clearance:)",
+    "unreachable": "move the targets closer to the arm's base, or the base closer",
+    "limits": "change the orientation asked of the hand there, or move the target",
+    "speed": "make the task's duration longer",
+    "acceleration": "make the task's duration longer",
+    "jerk": "make the task's duration longer",
+    "singular": "move the targets away from the arm's base axis and from full stretch",
+}
+
+
+def _nearest_item(task: m.Task, arm: str, t: float) -> tuple[str, m.Mark | None] | None:
+    """The start, goal or timed constraint of ``arm`` nearest in time to ``t``."""
+    a = task.arms.get(arm)
+    if a is None:
+        return None
+    candidates: list[tuple[float, str, m.Mark | None]] = []
+    if a.start is not None:
+        candidates.append((0.0, f"the start of arm '{arm}'", a.start.mark))
+    candidates.append((task.duration, f"the goal of arm '{arm}'", a.goal.mark))
+    for c in task.constraints:
+        if arm not in c.arms:
+            continue
+        ct = getattr(c, "t", None)
+        w = getattr(c, "window", None)
+        if w is not None:
+            ct = min(max(t, w.t0), w.t1)
+        if ct is not None:
+            candidates.append((float(ct), c.describe(), c.mark))
+    _, label, mark = min(candidates, key=lambda x: abs(x[0] - t))
+    return label, mark
 
 
 def _hand_rotations(task: m.Task, orientations: dict[str, ori.ArmOrientation]) -> dict[str, np.ndarray]:

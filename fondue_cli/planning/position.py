@@ -18,7 +18,9 @@ the sphere, so every step's plan keeps out) — until the plan moves less than
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +32,7 @@ from fondue_cli.lqt.problem import Layout, LQTProblem, Rows
 from fondue_cli.lqt.qp import QP, QPResult, solve
 from fondue_cli.lqt.sparse_qp import build_sparse, dynamics_rows, variable_scale
 from fondue_cli.lqt.systems import integrator
-from fondue_cli.planning.constraints import Block, Compiler, Item, separation_rows
+from fondue_cli.planning.constraints import Block, Compiler, HandRow, Item, separation_rows
 from fondue_cli.planning.samples import Timeline
 from fondue_cli.planning.upsample import upsample
 from fondue_cli.task import model as m
@@ -84,8 +86,9 @@ def timeline(task: m.Task) -> Timeline:
     return Timeline(K=task.K, D=task.D, dt=task.dt, order=task.order)
 
 
-def arm_groups(task: m.Task) -> list[list[str]]:
-    """Arms coupled by a constraint (meet, linear over several arms) plan together."""
+def arm_groups(task: m.Task, couplings: Sequence[tuple[str, ...]] = ()) -> list[list[str]]:
+    """Arms coupled by a constraint (meet, linear over several arms) or by ``couplings``
+    (the arms of a hand-path row between two arms) plan together."""
     parent = {a: a for a in task.arms}
 
     def root(a: str) -> str:
@@ -94,8 +97,7 @@ def arm_groups(task: m.Task) -> list[list[str]]:
             a = parent[a]
         return a
 
-    for c in task.constraints:
-        arms = c.arms
+    for arms in [c.arms for c in task.constraints] + [tuple(x) for x in couplings]:
         for other in arms[1:]:
             parent[root(other)] = root(arms[0])
     groups: dict[str, list[str]] = {}
@@ -105,12 +107,15 @@ def arm_groups(task: m.Task) -> list[list[str]]:
 
 
 def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
-               rotations: dict[str, np.ndarray] | None = None) -> GroupPlan:
+               rotations: dict[str, np.ndarray] | None = None,
+               hand_rows: list[HandRow] | None = None) -> GroupPlan:
     """Solve the position QP of one arm group (with keep_out by sequential convex steps).
 
     ``rotations``: per arm the planned orientation R_s (N, 3, 3) at the control samples,
     needed by a ``keep_out`` on a point of the hand (x_s = p_s + R_s o: affine in p_s once
-    the orientation is planned, so the same tangent planes apply).
+    the orientation is planned, so the same tangent planes apply). ``hand_rows``: linear
+    rows on the hands' positions (the clearances the joints could not keep, linearised);
+    those of this group's arms are added.
     """
     if form not in FORMS:
         raise ValueError(f"unknown QP form {form!r}")
@@ -132,6 +137,9 @@ def plan_group(task: m.Task, arms: list[str], form: str = "sparse",
             continue  # orientation is planned separately
         else:
             fixed += comp.constraint(c)
+    mine = [r for r in (hand_rows or []) if set(r.arms) <= set(arms)]
+    if mine:
+        fixed += comp.hand_rows(mine)
     build = time.perf_counter() - t0
     stats = SolverStats()
     x0 = np.array([_start_state(task.arms[a], task.order) for a in arms])
@@ -237,7 +245,25 @@ def _solve(sysm, L: Layout, blocks: list[Block], x0: np.ndarray, form: str, stat
     stats.add(res, build, f.qp.n, f.qp.A_eq.shape[0], f.qp.G.shape[0])
     if not res.ok or res.z is None:  # z is None unless solved
         return None, res
-    return f.z(res.z), None
+    z = f.z(res.z)
+    worst = residual(blocks, z)
+    if worst > RESIDUAL_TOLERANCE:  # an answer that misses its rows is no plan, whatever the status
+        return None, dataclasses.replace(res, status="inaccurate" if res.status == "solved" else res.status)
+    return z, None
+
+
+#: Largest row residual (m, m/s) a solver's answer may have to count as a plan.
+RESIDUAL_TOLERANCE = 1e-6
+
+
+def residual(blocks: list[Block], z: np.ndarray) -> float:
+    """The largest violation of the blocks' rows at z: |C z − b| (equalities), (C z − b)₊."""
+    worst = 0.0
+    for b in blocks:
+        r = b.rows.C @ z - b.rows.b
+        if r.size:
+            worst = max(worst, float(np.max(np.abs(r))) if b.sense == "eq" else float(np.max(r)))
+    return worst
 
 
 def violation(sysm, L: Layout, blocks: list[Block]) -> float:
@@ -269,7 +295,10 @@ def violation(sysm, L: Layout, blocks: list[Block]) -> float:
     h = np.concatenate([le.b, np.zeros(2 * m_e + m_l)])
     nv = n + 2 * m_e + m_l
     q = np.concatenate([np.zeros(n), np.ones(2 * m_e + m_l)])
-    res = solve(QP(P=sp.csc_matrix((nv, nv)), q=q, A_eq=A_eq, b_eq=b_eq, G=G, h=h), polish=False)
+    lp = QP(P=sp.csc_matrix((nv, nv)), q=q, A_eq=A_eq, b_eq=b_eq, G=G, h=h)
+    res = solve(lp, polish=False)
+    if not res.ok:  # Clarabel's own settings (static regularisation on) are surer on LPs
+        res = solve(lp, polish=False, defaults=True)
     if not res.ok:
         return float("inf")
     return float(max(0.0, q @ res.z))

@@ -28,10 +28,13 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from fondue_cli.backends.base import TORQUE, Backend, BackendFault, Command, Contact, RobotState, Stop
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import APPROACH, HOLD, SETTLE, TRACK, ArmRecord, RunRecord, Sink
+from fondue_cli.planning.joint_figures import JointTrajectory
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.robot.model import PandaModel
@@ -136,16 +139,22 @@ class Run:
             s = plan.arms[name].samples
             model = models[name]
             p0, R0 = s.position[0], quat.to_matrix(s.orientation[0])
-            q0, pe, re = start_configuration(model, p0, R0, states[i].q)
-            if pe > 1e-6 or re > 1e-6:
-                raise FondueError(f"arm '{name}': no joint configuration reaches the plan's start "
-                                  f"within the joint limits (closest: {pe * 1000:.2f} mm, {re:.4f} rad)",
-                                  exit_code=3)
+            jt = plan.joints[name] if plan.joints is not None else None
+            if jt is not None:  # the planned joints: the approach ends on them, the posture follows them
+                q0 = jt.q[0].copy()
+            else:
+                q0, pe, re = start_configuration(model, p0, R0, states[i].q)
+                if pe > 1e-6 or re > 1e-6:
+                    raise FondueError(f"arm '{name}': no joint configuration reaches the plan's start "
+                                      f"within the joint limits (closest: {pe * 1000:.2f} mm, {re:.4f} rad)",
+                                      exit_code=3)
             q_starts.append(q0)
             ref = Reference.from_trajectory(s, disc, pad=pad)
-            trackers.append(make_tracker(controller, model, ref, task.tracking, q_start=q0))
+            trackers.append(make_tracker(controller, model, ref, task.tracking, q_start=q0,
+                                         joints=_followed(jt)))
             settle_ref = Reference.hold(p0, s.orientation[0], disc, pad=pad)
-            settlers.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0))
+            settlers.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0,
+                                         joints=(q0[None], np.zeros((1, 7))) if jt is not None else None))
         mode = trackers[0].mode
         lim = models[names[0]].limits
         self.paths = [JointPath(states[i].q, q_starts[i], lim.dq_max, lim.ddq_max)
@@ -226,6 +235,9 @@ class Run:
         t0 = backend.time
         for tr, settled in zip(self.trackers, self.settlers):
             tr.start(t0, integral=settled.s)
+        watch = getattr(backend, "watch_clearance", None)
+        if watch is not None and self.plan.collision is not None:
+            watch()  # the simulator's own closest distances, beside the planned ones
         lanes = self._lanes(self.trackers)
         cycle, on_cycle = self._cycle, self.on_cycle
         stop = OK
@@ -310,8 +322,9 @@ class Run:
             duration = max(0, self.tracked - 1) * self.dt
         else:
             duration = self.tracked * self.dt
+        seen = getattr(self.backend, "clearance_seen", None)
         return RunResult(self.task, self.plan, self.record, self.controller, self.backend.name,
-                         self.model_error, outcome, duration, self.wall)
+                         self.model_error, outcome, duration, self.wall, seen() if seen is not None else None)
 
     # ------------------------------------------------------------------ the cycle
 
@@ -386,17 +399,33 @@ def run_plan(plan: Plan, backend: Backend, controller: str | None = None, *,
 
 
 def run_task(task: tm.Task, backend: Backend, controller: str | None = None, *,
-             model_error: float = 0.0, seed: int = 0, sink: Sink | None = None, **kw) -> RunResult:
+             model_error: float = 0.0, seed: int = 0, sink: Sink | None = None, whole_arm: bool = True,
+             **kw) -> RunResult:
     """Plan ``task`` (from the arms' current poses where it has no start) and run it
-    (``kw``: :func:`run_plan`'s)."""
+    (``kw``: :func:`run_plan`'s).
+
+    ``whole_arm``: plan the joints too, clear of the scene (and refuse what they cannot do);
+    False tracks a Cartesian plan only — the run-time guards are then all that stops a bad
+    motion (the tests of those guards)."""
     models = arm_models(task, model_error, seed)
     states = [RobotState() for _ in backend.arm_names]
     poses = {}
     for i, name in enumerate(backend.arm_names):
         backend.read(i, states[i])
         poses[name] = models[name].tool_pose(states[i].q)
+    here = {name for name, arm in task.arms.items() if arm.start is None}  # they start where they are
     task = with_current_starts(task, poses)
-    plan = feasible_plan(task)  # the verdict of `fondue plan`: no motion for a refused plan
+    plan = feasible_plan(task, joints=whole_arm,  # the verdict of `fondue plan`
+                     starts={name: states[i].q.copy() for i, name in enumerate(backend.arm_names)},
+                     fixed_starts=here)
     if sink is not None and hasattr(sink, "begin"):  # the log gets the planned paths first
         sink.begin(plan)
     return run_plan(plan, backend, controller, models=models, model_error=model_error, sink=sink, **kw)
+
+
+def _followed(jt: JointTrajectory | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The planned joints the posture follows, with their self-motion rate (0 where the
+    plan has none: an arm that stays still)."""
+    if jt is None:
+        return None
+    return jt.q, jt.self_motion if jt.self_motion is not None else np.zeros_like(jt.q)
