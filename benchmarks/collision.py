@@ -87,7 +87,9 @@ def mesh_model(cm: CollisionModel):
     owner: dict[str, list[int]] = {}
     for arm in cm.arms:
         m = cm.arm_models[arm].model
-        urdf = pin.buildGeomFromUrdf(m, str(panda.urdf_path()), pin.COLLISION, package_dirs=panda.package_dirs())
+        # package://example-robot-data/... resolves under share/, two levels above the description
+        share = str(panda.description_dir().parents[2])
+        urdf = pin.buildGeomFromUrdf(m, str(panda.urdf_path()), pin.COLLISION, package_dirs=[share])
         ids = cm._joint_ids[arm]
         for g in urdf.geometryObjects:
             link = g.name.rsplit("_", 1)[0]
