@@ -59,16 +59,11 @@ class Held:
     name: str
     p: np.ndarray  # (3,) object origin in the tool frame
     R: np.ndarray  # (3, 3) object axes in the tool frame
-    #: p and R as plain floats, (x, y, z) and the unit quaternion (w, x, y, z), for the
-    #: per-step carry (numpy's per-call cost exceeds the work on three and four numbers)
-    _p: tuple[float, float, float] = field(init=False, repr=False)
-    _q: tuple[float, float, float, float] = field(init=False, repr=False)
+    #: R as a unit quaternion (w, x, y, z), for the per-step carry
+    q: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        x, y, z = (float(v) for v in self.p)
-        self._p = (x, y, z)
-        w, qx, qy, qz = (float(v) for v in quat.from_matrix(self.R))
-        self._q = (w, qx, qy, qz)
+        self.q = quat.from_matrix(self.R)
 
 
 @dataclass
@@ -303,33 +298,21 @@ class RecipeWorld(SimBackend):
             pb.setCollisionFilterPair(a.body, body, link, -1, int(enable), physicsClientId=self.cid)
 
     def _carry(self, held: Held) -> None:
-        r"""The held object's pose from the tool's (p, q) each step, in plain floats:
-
-            p_o = p + R(q) p_h,   q_o = q ⊗ q_h   (w ≥ 0),
-
-        with R(q) v = v + 2w (u × v) + 2 u × (u × v), u = (x, y, z), q = (w, u) a unit
-        quaternion (PyBullet's link state; ``quat.to_matrix`` gives the same R)."""
+        r"""The held object's pose from the tool's (p, q) each step:
+        p_o = p + rotate(q, p_h), q_o = q ⊗ q_h (w ≥ 0), in quaternions (no rotation
+        matrices: fewer conversions per step)."""
         ls = pb.getLinkState(self.arms[held.arm].body, TCP_LINK, computeForwardKinematics=True,
                              physicsClientId=self.cid)
-        px, py, pz = ls[4]
-        x, y, z, w = ls[5]
-        hx, hy, hz = held._p
-        # t = 2 u × p_h; R p_h = p_h + w t + u × t
-        tx, ty, tz = 2.0 * (y * hz - z * hy), 2.0 * (z * hx - x * hz), 2.0 * (x * hy - y * hx)
-        ox = px + hx + w * tx + (y * tz - z * ty)
-        oy = py + hy + w * ty + (z * tx - x * tz)
-        oz = pz + hz + w * tz + (x * ty - y * tx)
-        bw, bx, by, bz = held._q
-        qw = w * bw - x * bx - y * by - z * bz
-        qx = w * bx + x * bw + y * bz - z * by
-        qy = w * by - x * bz + y * bw + z * bx
-        qz = w * bz + x * by - y * bx + z * bw
-        if qw < 0.0:
-            qw, qx, qy, qz = -qw, -qx, -qy, -qz
-        self.poses[held.name] = (np.array((ox, oy, oz)), np.array((qw, qx, qy, qz)))
+        q = quat.from_xyzw(ls[5])
+        op = np.asarray(ls[4]) + quat.rotate(q, held.p)
+        oq = quat.multiply(q, held.q)
+        if oq[0] < 0.0:
+            oq = -oq
+        self.poses[held.name] = (op, oq)
         body = self.bodies.get(held.name)
         if body is not None:
-            pb.resetBasePositionAndOrientation(body, (ox, oy, oz), (qx, qy, qz, qw), physicsClientId=self.cid)
+            pb.resetBasePositionAndOrientation(body, op.tolist(), quat.to_xyzw(oq).tolist(),
+                                               physicsClientId=self.cid)
 
     def contact(self) -> Contact | None:
         held = {self.bodies.get(h.name) for h in self.held.values()}
