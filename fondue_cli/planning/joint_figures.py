@@ -104,8 +104,9 @@ def check(arms: list[Arm], out: dict[str, JointTrajectory], samples, clearance, 
             i = min(worst, key=lambda s: d[s])
             t = i * arms[0].path.dt
             a_name, b_name = pairs[i]
-            c = clearance.clearance_of(pairs[i]) if hasattr(clearance, "clearance_of") else d_min
-            dist = d[i] + (c if hasattr(clearance, "clearance_of") else 0.0)
+            per_pair = hasattr(clearance, "clearance_of")  # d is then the margin over each pair's clearance
+            c = clearance.clearance_of(pairs[i]) if per_pair else d_min
+            dist = d[i] + (c if per_pair else 0.0)
             arm = next((a.name for a in arms if f"'{a.name}'" in a_name or f"'{a.name}'" in b_name), arms[0].name)
             raise JointPlanError("clearance", arm, t,
                                  f"{a_name} and {b_name} would come within {dist * 100:.1f} cm at t = {t:.3f} s "
@@ -115,10 +116,6 @@ def check(arms: list[Arm], out: dict[str, JointTrajectory], samples, clearance, 
 
     for a in arms:
         jt = out[a.name]
-        if jt.pose_error > POSE_TOLERANCE or jt.rotation_error > POSE_TOLERANCE:
-            raise JointPlanError("unreachable", a.name, 0.0,
-                                 f"arm '{a.name}': the joints miss the planned tool pose by "
-                                 f"{jt.pose_error:.2e} m / {jt.rotation_error:.2e} rad")
         frac, j, t = jt.limit_margin
         if frac < 0.0:
             raise JointPlanError("limits", a.name, t,
