@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     ap = argparse.ArgumentParser(prog="python -m fondue_cli.run.synthetic")
     ap.add_argument("log")
-    ap.add_argument("--task", default=str(Path(__file__).resolve().parents[2] / "tasks" / "two-arms-meet.yaml"))
+    ap.add_argument("--task", default=str(Path(__file__).resolve().parents[1] / "examples" / "two-arms-meet.yaml"))
     ap.add_argument("--pace", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--every", type=int, default=100)

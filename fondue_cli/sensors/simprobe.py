@@ -1,8 +1,10 @@
 """The simulated probe: the real firmware on a simulated Nano, behind a pseudo-terminal.
 
-:func:`build` compiles the firmware (hardware/temp_sensor, avr-gcc and Debian's Arduino
-core) and the firmware-in-the-loop harness (hardware/temp_sensor/sim, against libsimavr)
-into a cache directory keyed by their sources and build options, so that it happens once.
+:func:`build` compiles the firmware (fondue_cli/sensors/firmware, which the checkout also
+shows as hardware/temp_sensor; avr-gcc and Debian's Arduino core) and the firmware-in-the-loop
+harness (its sim/, against libsimavr) into a cache directory keyed by their sources and build
+options, so that it happens once. The sources are package data: an installed wheel builds
+them where it is installed, and writes nothing there.
 :class:`SimProbe` starts the harness: the ELF runs on a simulated ATmega328P at 16 MHz,
 its UART is a pty that :class:`~fondue_cli.sensors.probe.Probe` opens like a real port,
 and a MAX31865 and PT1000 stand in on its SPI bus. Commands on the harness's stdin set the
@@ -82,14 +84,17 @@ class Build:
 
 
 def hardware_dir() -> Path:
-    """hardware/temp_sensor of this checkout (or $FONDUE_HARDWARE_DIR)."""
+    """The firmware's sources: the package's ``sensors/firmware`` (or $FONDUE_HARDWARE_DIR).
+
+    Only read: every build output goes to :func:`cache_root` (``make BUILD=...``).
+    """
     env = os.environ.get("FONDUE_HARDWARE_DIR")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "hardware" / "temp_sensor"
+    path = Path(env) if env else Path(__file__).resolve().parent / "firmware"
     if not (path / "temp_sensor.ino").is_file():
         raise SimError(
             f"the probe firmware sources are not at {path}",
-            "run fondue from its source checkout, or set FONDUE_HARDWARE_DIR to "
-            "hardware/temp_sensor")
+            "reinstall fondue-cli (its wheel carries them), or set FONDUE_HARDWARE_DIR to a "
+            "copy of hardware/temp_sensor")
     return path
 
 
