@@ -19,7 +19,7 @@ from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.poses import read_orientation, relative_object
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq
 
 SENSES = ("eq", "le", "ge")
@@ -40,6 +40,17 @@ CONSTRAINT_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 }
 TWO_ARM_TYPES = ("meet", "separation")
 MULTI_ARM_TYPES = ("linear",)
+QUANTITIES = ("position", "velocity")  # what a term of a `linear` constraint weighs
+LINEAR_TERM_KEYS = Keys(("arm", "quantity", "weights"), TIME_KEYS)
+
+
+def constraint_keys(ctype: str) -> Keys:
+    """All keys of a constraint of type ``ctype``: its own (:data:`CONSTRAINT_KEYS`), ``type``,
+    ``name``, and the arm it binds (``arm``; ``arms`` for two arms; none for ``linear``, whose
+    terms name theirs)."""
+    required, optional = CONSTRAINT_KEYS[ctype]
+    arm_keys = ("arms",) if ctype in TWO_ARM_TYPES else () if ctype in MULTI_ARM_TYPES else ("arm",)
+    return Keys(("type",) + required + arm_keys, optional + ("name",))
 
 
 class ConstraintReader:
@@ -158,15 +169,11 @@ class ConstraintReader:
         if ctype is None:
             return None
         what = f"constraints[{index}] ({ctype})"
-        required, optional = CONSTRAINT_KEYS[ctype]
-        arm_keys = ("arms",) if ctype in TWO_ARM_TYPES else () if ctype in MULTI_ARM_TYPES else ("arm",)
-        cm = r.mapping(node, what, required=("type",) + required + arm_keys,
-                       optional=optional + ("name",))
+        keys = constraint_keys(ctype)
+        cm = r.mapping(node, what, *keys)
         if cm is None:
             return None
-        if ctype not in TWO_ARM_TYPES + MULTI_ARM_TYPES and "arms" in cm:
-            pass  # reported as unknown key by mapping(); keep going
-        arm = self._arm_name(cm.get("arm"), f"{what}.arm", arms) if "arm" in arm_keys else None
+        arm = self._arm_name(cm.get("arm"), f"{what}.arm", arms) if "arm" in keys.required else None
         label = r.string(cm.get("name"), f"{what}.name") if "name" in cm else None
         base = dict(index=index, mark=cm.mark, name=label)
         build = getattr(self, f"_c_{ctype}")
@@ -443,13 +450,13 @@ class ConstraintReader:
             ok = False
         for i, item in enumerate(seq or []):
             tw = f"{what}.terms[{i}]"
-            tm = r.mapping(item, tw, required=("arm", "quantity", "weights"), optional=TIME_KEYS)
+            tm = r.mapping(item, tw, *LINEAR_TERM_KEYS)
             if tm is None:
                 ok = False
                 continue
             name = self._arm_name(tm.get("arm"), f"{tw}.arm", arms)
             t = self._time(tm, tw)
-            qty = r.string(tm.get("quantity"), f"{tw}.quantity", ("position", "velocity"))
+            qty = r.string(tm.get("quantity"), f"{tw}.quantity", QUANTITIES)
             wnode = tm.get("weights")
             if isinstance(wnode, YSeq) and len(wnode) and isinstance(wnode.items[0], YSeq):
                 W = r.matrix(wnode, f"{tw}.weights")

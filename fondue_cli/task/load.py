@@ -22,10 +22,10 @@ from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.constraints import ConstraintReader
-from fondue_cli.task.poses import read_contacts, read_objects, read_orientation, read_pose
+from fondue_cli.task.poses import MAX_CLEARANCE, read_contacts, read_objects, read_orientation, read_pose
 from fondue_cli.task.reach import check_reach as reach
 from fondue_cli.task.reach import home_pose
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 FORMAT_VERSION = 1
@@ -38,6 +38,20 @@ DEFAULT_CONTROL_WEIGHT = 1e-6
 MAX_KNOTS = 100_001
 MAX_HORIZON = 1000  # control steps of the mpc horizon (1 s at 1 kHz)
 MAX_SAMPLES = 10_000_001  # control samples of one motion (10 000 s at 1 kHz)
+MAX_BANDWIDTH = 200.0  # rad/s: tracking.bandwidth of a 1 kHz loop
+
+# The keys of each mapping (docs/task-format.md); the JSON Schemas are made from them.
+TASK_KEYS = Keys(("fondue", "duration", "arms"),
+                 ("name", "dt", "system", "planner", "constraints", "tracking", "objects", "allow_contact"))
+#: a recipe's motion step: the scene gives the objects, the recipe the version
+MOTION_KEYS = Keys(("duration", "arms"),
+                   ("name", "dt", "system", "planner", "constraints", "tracking", "allow_contact"))
+PLANNER_KEYS = Keys((), ("knot_dt", "control_weight", "clearance"))
+ARM_KEYS = Keys(("goal",), ("robot", "base", "start", "address"))
+BASE_KEYS = Keys(("position",), ("orientation",))
+STEP_ARM_KEYS = Keys(("goal",))  # an arm of a recipe's motion: the scene places it, it starts where it is
+TRACKING_KEYS = Keys((), ("controller", "priority", "horizon", "max_position_error", "max_orientation_error",
+                          "bandwidth", "posture", "integral"))
 
 
 def load_task(path: str | Path, check_reach: bool = True) -> m.Task:
@@ -95,15 +109,9 @@ class _TaskBuilder:
         r = self.r
         ctx = self.context
         if ctx is None:
-            top = r.mapping(
-                root, "the task file", required=("fondue", "duration", "arms"),
-                optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects",
-                          "allow_contact"),
-            )
+            top = r.mapping(root, "the task file", *TASK_KEYS)
         else:  # a recipe's motion step: the scene gives objects and bases, the recipe defaults
-            top = r.mapping(root, "the motion", required=("duration", "arms"),
-                            optional=("name", "dt", "system", "planner", "constraints", "tracking",
-                                      "allow_contact"))
+            top = r.mapping(root, "the motion", *MOTION_KEYS)
             if top is not None:
                 top = YMap(top.mark, {**{k: v for k, v in ctx.defaults.items() if k not in top},
                                       **top.entries}, dict(top.key_marks))
@@ -145,14 +153,15 @@ class _TaskBuilder:
         r = self.r
         if node is None:
             return DEFAULT_KNOT_DT, DEFAULT_CONTROL_WEIGHT, None
-        pm = r.mapping(node, "planner", optional=("knot_dt", "control_weight", "clearance"))
+        pm = r.mapping(node, "planner", *PLANNER_KEYS)
         if pm is None:
             return None, None, None
         knot_dt = (r.number(pm.get("knot_dt"), "planner.knot_dt", positive=True, unit="s")
                    if "knot_dt" in pm else DEFAULT_KNOT_DT)
         weight = (r.number(pm.get("control_weight"), "planner.control_weight", positive=True)
                   if "control_weight" in pm else DEFAULT_CONTROL_WEIGHT)
-        clearance = (r.number(pm.get("clearance"), "planner.clearance", lo=0.0, hi=0.5, unit="m")
+        clearance = (r.number(pm.get("clearance"), "planner.clearance", lo=0.0, hi=MAX_CLEARANCE,
+                              unit="m")
                      if "clearance" in pm else None)
         return knot_dt, weight, clearance
 
@@ -241,15 +250,14 @@ class _TaskBuilder:
         what = f"arms.{name}"
         if self.context is not None:
             return self._step_arm(self.context, name, node, key_mark, system)
-        am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start", "address"))
+        am = r.mapping(node, what, *ARM_KEYS)
         if am is None:
             return None
         address = r.string(am.get("address"), f"{what}.address") if "address" in am else None
         robot = r.string(am.get("robot"), f"{what}.robot", ROBOTS) if "robot" in am else "panda"
         base_p, base_q = np.zeros(3), np.array([1.0, 0, 0, 0])
         if "base" in am:
-            bm = r.mapping(am.get("base"), f"{what}.base", required=("position",),
-                           optional=("orientation",))
+            bm = r.mapping(am.get("base"), f"{what}.base", *BASE_KEYS)
             if bm is None:
                 return None
             base_p = r.vector(bm.get("position"), f"{what}.base.position", unit="m")
@@ -287,7 +295,7 @@ class _TaskBuilder:
         if isinstance(node, YMap) and "base" in node:
             r.error(f"{what}.base: the scene places the arms", node.key_mark("base"), "remove `base`")
             return None
-        am = r.mapping(node, what, required=("goal",))
+        am = r.mapping(node, what, *STEP_ARM_KEYS)
         if am is None:
             return None
         base_p, base_q = ctx.bases[name]
@@ -310,9 +318,7 @@ class _TaskBuilder:
         r = self.r
         if node is None:
             return m.Tracking()
-        tm = r.mapping(node, "tracking", optional=("controller", "priority", "horizon",
-                                                   "max_position_error", "max_orientation_error",
-                                                   "bandwidth", "posture", "integral"))
+        tm = r.mapping(node, "tracking", *TRACKING_KEYS)
         if tm is None:
             return None
         d = m.Tracking()
@@ -328,9 +334,9 @@ class _TaskBuilder:
                       positive=True, unit="rad") if "max_orientation_error" in tm else d.max_orientation_error
         bw = r.number(tm.get("bandwidth"), "tracking.bandwidth", positive=True, unit="rad/s") \
             if "bandwidth" in tm else d.bandwidth
-        if bw is not None and bw > 200.0:
+        if bw is not None and bw > MAX_BANDWIDTH:
             r.error(f"tracking.bandwidth = {bw:g} rad/s is too high for a 1 kHz loop", tm.get("bandwidth"),
-                    "use at most 200 rad/s (the default is 50)")
+                    f"use at most {MAX_BANDWIDTH:g} rad/s (the default is 50)")
             bw = None
         integral = r.number(tm.get("integral"), "tracking.integral", nonnegative=True, unit="rad/s") \
             if "integral" in tm else d.integral

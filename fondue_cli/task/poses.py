@@ -14,10 +14,26 @@ import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import model as m
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar
 
 QUATERNION_NORM_TOLERANCE = 1e-2  # written quaternions this close to unit are normalised
+MAX_CLEARANCE = 0.5  # m: an object's (or the planner's) clearance
+
+# The keys of each mapping (docs/task-format.md); the JSON Schemas are made from them.
+OBJECT_KEYS = Keys(("position",), ("orientation", "shape", "clearance"))
+SHAPES = {"sphere": Keys(("radius",)), "box": Keys(("size",)), "cylinder": Keys(("radius", "height"))}
+SHAPE_KEYS = Keys((), tuple(SHAPES))  # exactly one of them
+#: the forms of an orientation: its keys are exactly one of these sets
+ORIENTATION_FORMS = {
+    "quaternion": ("w", "x", "y", "z"),
+    "rpy_deg": ("rpy_deg",),
+    "rpy": ("rpy",),
+    "axis_angle_deg": ("axis", "angle_deg"),
+    "axis_angle": ("axis", "angle"),
+}
+ORIENTATION_KEYS = Keys((), ("w", "x", "y", "z", "rpy_deg", "rpy", "axis", "angle_deg", "angle"))
+POSE_KEYS = Keys(("position",), ("orientation", "velocity", "angular_velocity", "relative_to"))
 
 
 def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
@@ -27,15 +43,15 @@ def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
     if om is None:
         return out
     for name in om.keys():
-        item = r.mapping(om.get(name), f"object '{name}'", required=("position",),
-                         optional=("orientation", "shape", "clearance"))
+        item = r.mapping(om.get(name), f"object '{name}'", *OBJECT_KEYS)
         if item is None:
             continue
         p = r.vector(item.get("position"), f"objects.{name}.position", unit="m")
         q = read_orientation(r, item.get("orientation"), f"objects.{name}.orientation") \
             if "orientation" in item else np.array([1.0, 0, 0, 0])
         shape = read_shape(r, item.get("shape"), name) if "shape" in item else None
-        clearance = (r.number(item.get("clearance"), f"objects.{name}.clearance", lo=0.0, hi=0.5, unit="m")
+        clearance = (r.number(item.get("clearance"), f"objects.{name}.clearance", lo=0.0, hi=MAX_CLEARANCE,
+                              unit="m")
                      if "clearance" in item else None)
         if "clearance" in item and "shape" not in item:
             r.error(f"objects.{name}.clearance: the object has no shape to keep clear of",
@@ -47,15 +63,15 @@ def read_objects(r: Reader, node: YNode | None) -> dict[str, m.SceneObject]:
 
 def read_shape(r: Reader, node: YNode | None, name: str) -> dict | None:
     """A shape mapping ({sphere|box|cylinder: {...}}) -> dict (or None, recorded)."""
-    sm = r.mapping(node, f"objects.{name}.shape", optional=("sphere", "box", "cylinder"))
+    sm = r.mapping(node, f"objects.{name}.shape", *SHAPE_KEYS)
     if sm is None:
         return None
     if len(sm.keys()) != 1:
         r.error(f"objects.{name}.shape must be exactly one of sphere, box, cylinder", sm)
         return None
     kind = sm.keys()[0]
-    spec = {"sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height")}[kind]
-    dm = r.mapping(sm.get(kind), f"objects.{name}.shape.{kind}", required=spec)
+    spec = SHAPES[kind].required
+    dm = r.mapping(sm.get(kind), f"objects.{name}.shape.{kind}", *SHAPES[kind])
     if dm is None:
         return None
     out: dict = {"type": kind}
@@ -76,19 +92,11 @@ def read_shape(r: Reader, node: YNode | None, name: str) -> dict | None:
 def read_orientation(r: Reader, node: YNode | None, what: str) -> np.ndarray | None:
     """One of {w,x,y,z}, {rpy_deg}, {rpy}, {axis, angle_deg}, {axis, angle} -> [w,x,y,z]
     (or None, recorded)."""
-    om = r.mapping(node, what, optional=("w", "x", "y", "z", "rpy_deg", "rpy", "axis",
-                                          "angle_deg", "angle"))
+    om = r.mapping(node, what, *ORIENTATION_KEYS)
     if om is None:
         return None
     keys = set(om.keys())
-    forms = {
-        "quaternion": {"w", "x", "y", "z"},
-        "rpy_deg": {"rpy_deg"},
-        "rpy": {"rpy"},
-        "axis_angle_deg": {"axis", "angle_deg"},
-        "axis_angle": {"axis", "angle"},
-    }
-    matches = [f for f, ks in forms.items() if keys == ks]
+    matches = [f for f, ks in ORIENTATION_FORMS.items() if keys == set(ks)]
     hint = ("write one of {w: 1, x: 0, y: 0, z: 0}, {rpy_deg: [180, 0, 0]} or "
             "{axis: [0, 0, 1], angle_deg: 90}")
     if not matches:
@@ -167,8 +175,7 @@ def read_pose(r: Reader, node: YNode | None, what: str, home: m.Pose | None, goa
         r.error(f"{what} must be `home` or a pose, not the text '{node.value}'", node,
                 "write `home` or {position: [x, y, z], orientation: {rpy_deg: [180, 0, 0]}}")
         return None
-    pm = r.mapping(node, what, required=("position",),
-                   optional=("orientation", "velocity", "angular_velocity", "relative_to"))
+    pm = r.mapping(node, what, *POSE_KEYS)
     if pm is None:
         return None
     p = r.vector(pm.get("position"), f"{what}.position", unit="m")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Iterable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,6 +24,19 @@ MAX_LENGTH = 1e3  # m: positions, centres, offsets, distances
 MAX_COUNT = 1_000_000  # a whole number that counts something (repeats, retries)
 #: Unknown keys of one mapping reported one by one (with "did you mean"); the rest in one line.
 MAX_UNKNOWN_KEYS = 20
+
+
+class Keys(NamedTuple):
+    """The keys of one mapping of a task, recipe or scene: ``r.mapping(node, what, *KEYS)``
+    refuses every other key and reports missing required ones; the JSON Schemas
+    (:mod:`fondue_cli.task.schema`) are generated from the same tables."""
+
+    required: tuple[str, ...] = ()
+    optional: tuple[str, ...] = ()
+
+    @property
+    def all(self) -> tuple[str, ...]:
+        return self.required + self.optional
 
 
 class Reader:

@@ -34,7 +34,7 @@ from fondue_cli.errors import Diagnostics, FondueError, Mark
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
@@ -42,6 +42,17 @@ ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
 GRIPPER_MAX_WIDTH = 0.08  # m, the Panda hand fully open
 GRIPPER_MAX_FORCE = 70.0  # N, the Panda hand's continuous force
+
+# The keys of each mapping (docs/recipe-format.md); the JSON Schemas are made from them.
+RECIPE_KEYS = Keys(("fondue", "recipe", "scene", "steps"), ("parameters", "dt", "system", "planner", "tracking"))
+DEFAULT_KEYS = ("dt", "system", "planner", "tracking")  # the recipe's defaults for every motion
+STEP_KEYS = Keys((), ("name", "on_failure"))  # besides exactly one of ACTIONS
+ON_FAILURE_KEYS = Keys(("retry",))  # or the word `stop`
+GRIPPER_ACTIONS = ("open", "close", "grasp", "release")  # exactly one of them
+GRIPPER_KEYS = Keys(("arm",), GRIPPER_ACTIONS)
+CLOSE_KEYS = Keys((), ("width", "force"))
+WAIT_KEYS = Keys(("until", "timeout"))
+REPEAT_KEYS = Keys(("steps",), ("until", "times", "timeout"))  # `until` and/or `times`
 
 
 @dataclass(frozen=True)
@@ -147,8 +158,7 @@ class _RecipeBuilder:
 
     def build(self, root: YNode, check_reach: bool) -> Recipe | None:
         r = self.r
-        top = r.mapping(root, "the recipe", required=("fondue", "recipe", "scene", "steps"),
-                        optional=("parameters", "dt", "system", "planner", "tracking"))
+        top = r.mapping(root, "the recipe", *RECIPE_KEYS)
         if top is None:
             return None
         version = top.get("fondue")
@@ -177,7 +187,7 @@ class _RecipeBuilder:
                             r.error(f"objects.{obj.name}.contents.{cname}: {err}",
                                     Mark(where.file, where.line, where.column + err.column - 1)
                                     if where else None)
-        defaults = {k: top.entries[k] for k in ("dt", "system", "planner", "tracking") if k in top}
+        defaults = {k: top.entries[k] for k in DEFAULT_KEYS if k in top}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
             return None
@@ -240,7 +250,7 @@ class _RecipeBuilder:
                     + (f", not {' and '.join(actions)}" if actions else ""), node)
             return None
         action = actions[0]
-        sm = r.mapping(node, what, required=(action,), optional=("name", "on_failure"))
+        sm = r.mapping(node, what, STEP_KEYS.required + (action,), STEP_KEYS.optional)
         if sm is None:
             return None
         name = r.string(sm.get("name"), f"{what}.name") if "name" in sm else f"{action} {path}"
@@ -251,7 +261,7 @@ class _RecipeBuilder:
     def _on_failure(self, node: YNode, what: str) -> int | None:
         if isinstance(node, YScalar) and node.value == "stop":
             return 0
-        fm = self.r.mapping(node, f"{what}.on_failure", required=("retry",))
+        fm = self.r.mapping(node, f"{what}.on_failure", *ON_FAILURE_KEYS)
         if fm is None:
             self.r.error(f"{what}.on_failure must be `stop` or {{retry: N}}", node)
             return None
@@ -296,11 +306,11 @@ class _RecipeBuilder:
 
     def _gripper(self, node: YNode, what: str, base: dict) -> Step | None:
         r = self.r
-        gm = r.mapping(node, what, required=("arm",), optional=("open", "close", "grasp", "release"))
+        gm = r.mapping(node, what, *GRIPPER_KEYS)
         if gm is None:
             return None
         arm = self._arm(gm.get("arm"), f"{what}.arm")
-        acts = [k for k in ("open", "close", "grasp", "release") if k in gm]
+        acts = [k for k in GRIPPER_ACTIONS if k in gm]
         if len(acts) != 1:
             r.error(f"{what} needs exactly one of open, close, grasp, release", gm)
             return None
@@ -311,7 +321,7 @@ class _RecipeBuilder:
                 r.error(f"{what}.{act} must be `true`", gm.get(act))
                 return None
         elif act == "close":
-            cm = r.mapping(gm.get("close"), f"{what}.close", optional=("width", "force"))
+            cm = r.mapping(gm.get("close"), f"{what}.close", *CLOSE_KEYS)
             if cm is None:
                 return None
             width = r.number(cm.get("width"), f"{what}.close.width", nonnegative=True, hi=None,
@@ -364,7 +374,7 @@ class _RecipeBuilder:
         return None if unknown else e
 
     def _wait(self, node: YNode, what: str, base: dict) -> Step | None:
-        wm = self.r.mapping(node, what, required=("until", "timeout"))
+        wm = self.r.mapping(node, what, *WAIT_KEYS)
         if wm is None:
             return None
         until = self._condition(wm.get("until"), f"{what}.until")
@@ -375,7 +385,7 @@ class _RecipeBuilder:
 
     def _repeat(self, node: YNode, what: str, base: dict) -> Step | None:
         r = self.r
-        rm = r.mapping(node, what, required=("steps",), optional=("until", "times", "timeout"))
+        rm = r.mapping(node, what, *REPEAT_KEYS)
         if rm is None:
             return None
         if "until" not in rm and "times" not in rm:

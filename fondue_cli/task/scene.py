@@ -34,12 +34,23 @@ from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
-from fondue_cli.task.load import FORMAT_VERSION
+from fondue_cli.task.load import BASE_KEYS, FORMAT_VERSION, ROBOTS
 from fondue_cli.task.poses import read_orientation, read_shape
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 CONTENTS = ("wine_ml", "cheese_g")  # what pours from one object into another
+SENSOR_PARAMETERS = ("power_w", "efficiency", "loss_w_per_k", "ambient_c")  # of the thermal model, all positive
+
+# The keys of each mapping (docs/recipe-format.md); the JSON Schemas are made from them.
+SCENE_KEYS = Keys(("arms",), ("fondue", "scene", "table", "objects", "sensors"))
+TABLE_KEYS = Keys(("center", "size"), ("height",))
+SCENE_ARM_KEYS = Keys(("base",), ("robot",))
+SCENE_OBJECT_KEYS = Keys(("position",), ("orientation", "shape", "mass", "frames", "contents", "parts"))
+FRAME_KEYS = Keys(("position",), ("orientation",))
+CONTENTS_KEYS = Keys((), CONTENTS)
+PART_KEYS = Keys(("shape", "position"), ("orientation",))
+SENSOR_KEYS = Keys((), ("model", "burner", "port") + SENSOR_PARAMETERS)  # exactly one of model, port
 
 
 @dataclass(frozen=True)
@@ -119,8 +130,7 @@ def load_scene(path: str | Path) -> Scene:
 
 def read_scene(node: YNode | None, file: str, r: Reader, what: str = "the scene") -> Scene | None:
     """A scene from its YAML mapping (a file's root, or a recipe's inline ``scene:``)."""
-    sm = r.mapping(node, what, required=("arms",),
-                   optional=("fondue", "scene", "table", "objects", "sensors"))
+    sm = r.mapping(node, what, *SCENE_KEYS)
     if sm is None:
         return None
     if "fondue" in sm:
@@ -140,7 +150,7 @@ def read_scene(node: YNode | None, file: str, r: Reader, what: str = "the scene"
 
 
 def _table(r: Reader, node: YNode | None) -> Table | None:
-    tm = r.mapping(node, "table", required=("center", "size"), optional=("height",))
+    tm = r.mapping(node, "table", *TABLE_KEYS)
     if tm is None:
         return None
     c = r.vector(tm.get("center"), "table.center", 2, unit="m")
@@ -158,12 +168,12 @@ def _bases(r: Reader, node: YNode | None) -> dict | None:
         return None
     out = {}
     for name in am.keys():
-        bm = r.mapping(am.get(name), f"arms.{name}", required=("base",), optional=("robot",))
+        bm = r.mapping(am.get(name), f"arms.{name}", *SCENE_ARM_KEYS)
         if bm is None:
             continue
         if "robot" in bm:
-            r.string(bm.get("robot"), f"arms.{name}.robot", ("panda",))
-        base = r.mapping(bm.get("base"), f"arms.{name}.base", required=("position",), optional=("orientation",))
+            r.string(bm.get("robot"), f"arms.{name}.robot", ROBOTS)
+        base = r.mapping(bm.get("base"), f"arms.{name}.base", *BASE_KEYS)
         if base is None:
             continue
         p = r.vector(base.get("position"), f"arms.{name}.base.position", unit="m")
@@ -199,8 +209,7 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
             r.error(f"object name '{name}' has a dot, which separates an object from its frames",
                     om.key_mark(name), "use letters, digits and _")
             continue
-        item = r.mapping(om.get(name), what, required=("position",),
-                         optional=("orientation", "shape", "mass", "frames", "contents", "parts"))
+        item = r.mapping(om.get(name), what, *SCENE_OBJECT_KEYS)
         if item is None:
             continue
         p = r.vector(item.get("position"), f"{what}.position", unit="m")
@@ -214,7 +223,7 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
             fm = r.mapping(fnode, f"{what}.frames", optional=fnode.keys() if isinstance(fnode, YMap) else ())
             for fname, fval in (fm.entries.items() if fm is not None else ()):
                 fw = f"{what}.frames.{fname}"
-                f = r.mapping(fval, fw, required=("position",), optional=("orientation",))
+                f = r.mapping(fval, fw, *FRAME_KEYS)
                 if f is None:
                     continue
                 fp = r.vector(f.get("position"), f"{fw}.position", unit="m")
@@ -224,7 +233,7 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                     frames[fname] = (fp, fq)
         contents: dict = {}
         if "contents" in item:
-            cm = r.mapping(item.get("contents"), f"{what}.contents", optional=CONTENTS)
+            cm = r.mapping(item.get("contents"), f"{what}.contents", *CONTENTS_KEYS)
             for cname, cval in (cm.entries.items() if cm is not None else ()):
                 e = _expression(r, cval, f"{what}.contents.{cname}")
                 if e is not None:
@@ -236,7 +245,7 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                 r.error(f"{what}.parts needs a main `shape` too", item.get("parts"))
             for i, part in enumerate(seq or []):
                 pw = f"{what}.parts[{i}]"
-                pm = r.mapping(part, pw, required=("shape", "position"), optional=("orientation",))
+                pm = r.mapping(part, pw, *PART_KEYS)
                 if pm is None:
                     continue
                 ps = read_shape(r, pm.get("shape"), f"{name}.parts[{i}]")
@@ -255,10 +264,10 @@ def _sensors(r: Reader, node: YNode | None, objects: dict[str, ObjectSpec]) -> d
     sm = r.mapping(node, "sensors", optional=node.keys() if isinstance(node, YMap) else ())
     if sm is None:
         return out
-    params = ("power_w", "efficiency", "loss_w_per_k", "ambient_c")
+    params = SENSOR_PARAMETERS
     for name in sm.keys():
         what = f"sensors.{name}"
-        s = r.mapping(sm.get(name), what, optional=("model", "burner", "port") + params)
+        s = r.mapping(sm.get(name), what, *SENSOR_KEYS)
         if s is None:
             continue
         if ("model" in s) == ("port" in s):
