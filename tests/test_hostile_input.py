@@ -34,9 +34,9 @@ def _deep_mapping(depth: int) -> str:
 
 CASES = {
     # name: (file text, position L:C or None, a part of the message)
-    "float-tag": (REACH.replace("duration: 2.0", "duration: !!float abc"), "6:11", "!!float"),
+    "float-tag": (REACH.replace("duration: 2.0", "duration: !!float abc"), "7:11", "!!float"),
     "int-tag-key": ("fondue: 1\n!!int xyz: 1\nduration: 2\narms: {right: {goal: home}}\n", "2:1", "!!int"),
-    "timestamp-tag": (REACH.replace("duration: 2.0", "duration: !!timestamp notadate"), "6:11",
+    "timestamp-tag": (REACH.replace("duration: 2.0", "duration: !!timestamp notadate"), "7:11",
                       "!!timestamp"),
     "nul-in-comment": ("fondue: 1 # a\0b\nduration: 2\narms: {right: {goal: home}}\n", "1:14",
                        "NUL"),
@@ -47,9 +47,9 @@ CASES = {
     "self-alias": (HEAD + "x: &a [*a]\n", "4:4", "refers to a list or mapping that contains it"),
     "alias-bomb-7": (_bomb(7), None, "once its aliases are expanded"),
     "alias-bomb-9": (_bomb(9), None, "once its aliases are expanded"),
-    "duration-1e308": (REACH.replace("duration: 2.0", "duration: 1e308"), "6:11", "duration"),
-    "dt-1e-320": (REACH.replace("duration: 2.0", "duration: 2.0\ndt: 1e-320"), "7:5", "dt"),
-    "duration-1e-320": (REACH.replace("duration: 2.0", "duration: 1e-320"), "6:11",
+    "duration-1e308": (REACH.replace("duration: 2.0", "duration: 1e308"), "7:11", "duration"),
+    "dt-1e-320": (REACH.replace("duration: 2.0", "duration: 2.0\ndt: 1e-320"), "8:5", "dt"),
+    "duration-1e-320": (REACH.replace("duration: 2.0", "duration: 1e-320"), "7:11",
                         "shorter than one knot interval"),
 }
 
@@ -87,10 +87,10 @@ def test_a_file_that_is_not_utf8_is_a_file_error(encoding, where, message, comma
 
 
 @pytest.mark.parametrize("replace,where,message", [
-    (("duration: 2.0", "duration: 1" + "0" * 400), "6:11", "larger than fondue reads"),
-    (("duration: 2.0", "duration: !!bool maybe"), "6:11", "cannot be read as true or false"),
-    (("duration: 2.0", "duration: 1e12"), "6:11", "larger than fondue reads (at most 1e+09 s"),
-    (("position: [0.55, 0.20, 0.25]", "position: [1e308, 0, 0]"), "15:18", "at most 1000 m"),
+    (("duration: 2.0", "duration: 1" + "0" * 400), "7:11", "larger than fondue reads"),
+    (("duration: 2.0", "duration: !!bool maybe"), "7:11", "cannot be read as true or false"),
+    (("duration: 2.0", "duration: 1e12"), "7:11", "larger than fondue reads (at most 1e+09 s"),
+    (("position: [0.55, 0.20, 0.25]", "position: [1e308, 0, 0]"), "16:18", "at most 1000 m"),
 ])
 def test_numbers_beyond_any_quantity_are_refused_where_they_are(replace, where, message, tmp_path,
                                                                 run_cli):
@@ -110,7 +110,7 @@ def test_a_keep_out_centre_at_1e308_is_a_clean_error_not_an_infeasibility(tmp_pa
     res = run_cli("plan", str(path))
     assert res.code == 2
     assert "infeasible" not in res.err and "overflow" not in res.err
-    assert f"{path}:19:43: error: entry 1 of constraints[0] (keep_out).center = 1e+308 is larger" in res.err
+    assert f"{path}:20:43: error: entry 1 of constraints[0] (keep_out).center = 1e+308 is larger" in res.err
 
 
 def test_a_file_over_the_size_limit_is_refused_at_once(tmp_path, run_cli):

@@ -35,7 +35,7 @@ def test_validate_plan_and_run_refuse_the_same_infeasible_task(tmp_path, run_cli
         assert res.code == 3, res.err
         assert "internal error" not in res.err
     verdict = _errors(plan.err)
-    assert verdict and any(f"{task}:18:5: error: " in ln and "halfspace" in ln for ln in verdict), plan.err
+    assert verdict and any(f"{task}:19:5: error: " in ln and "halfspace" in ln for ln in verdict), plan.err
     assert _errors(validate.err) == verdict  # one verdict, word for word
     assert _errors(run.err) == verdict
     assert "path" not in run.out and "tracked" not in run.out  # nothing moved

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # Pour: carry a bottle from its place to over the pot, tilt it by 100 degrees there at 60 %
 # of the motion, and bring it back upright to where it was — a full pose task with a
 # position via and an orientation via at the same instant.

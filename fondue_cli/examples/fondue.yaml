@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/recipe.schema.json
 # The FondueBot (thesis 4.2): two Pandas make a cheese fondue for two.
 #   1. the right arm pours the wine (0.7 dl per person) into the caquelon on the burner;
 #   2. wait until the wine is at 73 degrees C;

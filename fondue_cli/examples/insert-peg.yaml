@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # Hole insertion (thesis 2.2.5, fig. 2.8): be 8 cm above the hole at 75 % of the motion and
 # come down along the hole's axis for the last quarter — the straight final stretch.
 fondue: 1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # The general linear form (thesis fig. 4.30): sum_i W_i s_i = b. Here one constraint ties
 # two instants of one arm: the position at 75 % must equal the position at 25 % shifted by
 # 20 cm in y (p(0.75) - p(0.25) = [0, 0.2, 0]) — "come back over the same spot, offset".

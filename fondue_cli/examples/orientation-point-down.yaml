@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # The thesis's orientation experiment (4.1.3, fig. 4.4): 100 steps from a gripper pointing
 # forward to one pointing straight down at the table. (fondue's home already points down,
 # so the start here is a place in front of the arm with the gripper turned to point along +x;

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # Plain reach: from the ready pose (home) to a point on the table, at rest at both ends.
 # The simplest task: no constraints, the plan is the minimum-acceleration motion
 # (a cubic in time per axis), straight in space.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # A speed limit: no axis faster than 0.10 m/s, and stay inside a workspace box. Without
 # the limit the plan would peak at 0.11 m/s in y; with it the motion cruises at the limit.
 fondue: 1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # A half turn of the gripper about its own axis while it moves: the start and goal
 # orientations are 180 degrees apart, the edge case where the shortest rotation's axis is
 # ambiguous (q_goal is orthogonal to q_start on S^3): both ways round are as short. The

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # Two arms meet at mid motion (thesis 2.2.5 fig. 2.9, 4.1.3 fig. 4.8): at 50 % the left
 # tool is exactly 30 cm to the left of the right tool (the Panda hands are 21 cm wide), with
 # equal velocities — the offset b of the thesis that keeps the robots from colliding.

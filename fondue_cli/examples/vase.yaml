@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # The vase (thesis fig. 1.2): pick the cap at 50 %, end on top of the bottle, and keep
 # 5 cm away from the vase standing between them. keep_out is not convex: the planner
 # replaces the sphere by tangent planes and repeats until the plan stops changing.

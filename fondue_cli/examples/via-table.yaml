@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/task.schema.json
 # A via point and a table: pass over a mark on the table at 40 % (at_s also works), and
 # never go below 7 cm above the table top (z = 0, the height of the arm's base) — at every
 # 1 ms sample, not only at the knots.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/scene.schema.json
 # The FondueBot's table (thesis 4.2.1, fig. 4.10): two Pandas side by side facing the table,
 # the caquelon on its burner between them, the wine and the spatula on the right arm's side,
 # the cheese on the left's, a serving place at the front left. Positions are the centres of
