@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "fci-sim": ("fondue_cli.commands.fci_sim", "fci_sim", "Emulate Franka Pandas (FCI) for the real libfranka client."),
     "check": ("fondue_cli.commands.check", "check",
               "Self-check of a robot connection: a report to attach to a bug report."),
+    "examples": ("fondue_cli.commands.examples", "examples",
+                 "Copy the example tasks, the FondueBot recipe and its scene into a folder."),
     "schema": ("fondue_cli.commands.schema", "schema",
                "Print the JSON Schema of task files, recipes or scenes (for editors)."),
 }
