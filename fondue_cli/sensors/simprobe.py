@@ -3,8 +3,8 @@
 :func:`build` compiles the firmware (fondue_cli/sensors/firmware, which the checkout also
 shows as hardware/temp_sensor; avr-gcc and Debian's Arduino core) and the firmware-in-the-loop
 harness (its sim/, against libsimavr) into a cache directory keyed by their sources and build
-options, so that it happens once. The sources are package data: an installed wheel builds
-them where it is installed, and writes nothing there.
+options, so that it happens once. The sources are package data: an installed wheel reads
+them where it is installed and writes nothing there.
 :class:`SimProbe` starts the harness: the ELF runs on a simulated ATmega328P at 16 MHz,
 its UART is a pty that :class:`~fondue_cli.sensors.probe.Probe` opens like a real port,
 and a MAX31865 and PT1000 stand in on its SPI bus. Commands on the harness's stdin set the
