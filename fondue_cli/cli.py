@@ -13,7 +13,8 @@ import sys
 import click
 
 from fondue_cli import __version__  # fondue_cli/__init__.py: one BLAS thread
-from fondue_cli.errors import FondueError
+from fondue_cli.commands.suggest import SuggestingGroup
+from fondue_cli.errors import EXIT_CODES, FondueError
 
 # name -> ("module", "attribute", "one-line help")
 COMMANDS: dict[str, tuple[str, str, str]] = {
@@ -30,8 +31,18 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 }
 
 
-class LazyGroup(click.Group):
-    """A click group whose subcommands are imported on first use."""
+#: How to turn on shell completion, shown by `fondue --help` (README.md, "Shell completion").
+COMPLETION = {
+    "bash": ('eval "$(_FONDUE_COMPLETE=bash_source fondue)"', "~/.bashrc"),
+    "zsh": ('eval "$(_FONDUE_COMPLETE=zsh_source fondue)"', "~/.zshrc"),
+    "fish": ("_FONDUE_COMPLETE=fish_source fondue | source", "~/.config/fish/completions/fondue.fish"),
+}
+
+
+class LazyGroup(SuggestingGroup):
+    """A click group whose subcommands are imported on first use; a mistyped command gets
+    the closest names (:class:`~fondue_cli.commands.suggest.SuggestingGroup`), the help ends
+    with the exit codes (:data:`~fondue_cli.errors.EXIT_CODES`) and shell completion."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
@@ -46,6 +57,14 @@ class LazyGroup(click.Group):
         rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
         with formatter.section("Commands"):
             formatter.write_dl(rows)
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        with formatter.section("Exit codes"):
+            formatter.write_dl([(str(code), meaning) for code, meaning in EXIT_CODES.items()])
+        with formatter.section("Shell completion (add the line to the file)"):
+            for shell, (line, rc) in COMPLETION.items():  # not rewrapped: lines to copy
+                formatter.write(f"{'':{formatter.current_indent}}{shell}: {line}\n"
+                                f"{'':{formatter.current_indent}}      in {rc}\n")
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})

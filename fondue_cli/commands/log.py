@@ -10,10 +10,11 @@ import json
 
 import click
 
+from fondue_cli.commands.suggest import SuggestingGroup
 from fondue_cli.errors import Diagnostic, FondueError
 
 
-@click.group("log")
+@click.group("log", cls=SuggestingGroup)
 def log() -> None:
     """Inspect, repair, view and plot the MCAP logs of `fondue run` and `fondue plan -o X.mcap`."""
 

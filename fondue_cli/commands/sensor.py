@@ -14,10 +14,11 @@ import time
 
 import click
 
+from fondue_cli.commands.suggest import SuggestingGroup
 from fondue_cli.sensors.probe import Probe, ProbeError, Reading
 
 
-@click.group("sensor")
+@click.group("sensor", cls=SuggestingGroup)
 def sensor() -> None:
     """The fondue's PT1000 thermometer: read it, or simulate one."""
 

@@ -15,7 +15,9 @@ from fondue_cli.task.model import CONTROLLERS
 @click.option("--perturb", "n", type=click.IntRange(1, 1000), default=5, show_default=True,
               help="How many perturbed scenes to run.")
 @click.option("--seed", type=int, default=0, show_default=True, help="The first perturbation's seed.")
-@click.option("--controller", type=click.Choice(CONTROLLERS), default=None)
+@click.option("--controller", type=click.Choice(CONTROLLERS), default=None,
+              help="Tracker of every motion (default: each motion's tracking.controller): "
+              "ik joint velocities, osc operational-space torques, mpc LQT/MPC torques.")
 @click.option("--report", "report_file", type=click.Path(dir_okay=False), help="Write the sweep report (JSON).")
 def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_file: str | None) -> None:
     """Run RECIPE, unedited, on N seeded perturbations of its scene: objects moved on the

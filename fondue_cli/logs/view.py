@@ -27,6 +27,7 @@ from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
 from fondue_cli.output.atomic import atomic_path
+from fondue_cli.quiet import quiet_rerun
 from fondue_cli.robot import panda
 
 TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every message on
@@ -35,6 +36,7 @@ ARM_COLORS = ((255, 140, 0), (148, 103, 189), (23, 190, 207), (140, 86, 75))
 
 def blueprint(arms: list[str], sensors: list[str]):
     """The layout: 3-D scene | tracking error / torques vs limits / temperature; events."""
+    quiet_rerun()  # before the SDK is imported: no analytics banner (fondue_cli/quiet.py)
     import rerun.blueprint as rrb
 
     error = [f"/arms/{a}/tracking_error/position" for a in arms]
@@ -71,6 +73,7 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
     loader reads only whole, CRC-checked chunks. Returns what was added (arms, sensors,
     points per path) for the command to print.
     """
+    quiet_rerun()  # before the SDK is imported: no analytics banner (fondue_cli/quiet.py)
     import rerun as rr
 
     from fondue_cli.logs.info import check_file, read_info
@@ -121,6 +124,7 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
 
 
 def _extras(rec, data) -> dict:
+    quiet_rerun()
     import rerun as rr
 
     world = rr.CoordinateFrame(ch.WORLD)

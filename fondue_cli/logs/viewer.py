@@ -9,7 +9,8 @@ and offers what works without a display (:func:`alternatives`): a recording file
 
 :func:`start_viewer` starts ``rerun`` itself (not through the SDK's ``spawn``, whose viewer
 listens on every interface, 0.0.0.0): ``rerun --bind 127.0.0.1 --port PORT``, detached, and
-waits until its port accepts connections — or until it exits, in which case what it wrote
+waits until its port accepts connections (its analytics off: no first-run banner,
+:func:`fondue_cli.quiet.rerun_environment`) — or until it exits, in which case what it wrote
 on stderr is the error. A viewer already listening on the port is reused, as Rerun does.
 """
 
@@ -25,6 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from fondue_cli.errors import Diagnostic, FondueError
+from fondue_cli.quiet import rerun_environment
 
 LOOPBACK = "127.0.0.1"
 PORT = 9876  # Rerun's default viewer port
@@ -82,7 +84,7 @@ def start_viewer(executable: str, log: str, bind: str = LOOPBACK, port: int = PO
     try:
         proc = subprocess.Popen([executable, "--bind", bind, "--port", str(port), "--hide-welcome-screen"],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-                                start_new_session=True)
+                                start_new_session=True, env=rerun_environment())
     except OSError as e:
         err.close()
         raise FondueError([Diagnostic(f"cannot start the Rerun viewer ({executable}): {e.strerror or e}",

@@ -84,7 +84,6 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
         }
         if plan.joints is not None:
             arms[name]["joints"] = joints_json(plan.joints[name], knots)
-    s = plan.solver
     return {
         "fondue": PLAN_FILE_VERSION,
         "task": task.name,
@@ -96,22 +95,28 @@ def plan_dict(plan: Plan, knots: bool = False) -> dict:
         "arms": arms,
         "constraints": [item_json(r) for r in plan.constraints],
         "boundary": [item_json(r) for r in plan.items if r.key[0] in ("start", "goal")],
-        "solver": {
-            "status": s.status,
-            "iterations": s.iterations,
-            "seconds": s.seconds,
-            "name": "clarabel",
-            "form": s.form,
-            "build_seconds": s.build_seconds,
-            "solves": s.solves,
-            "polished": s.polished,
-            "variables": s.variables,
-            "equalities": s.equalities,
-            "inequalities": s.inequalities,
-            "groups": s.groups,
-        },
+        "solver": solver_json(plan),
         "cost": plan.cost,
         **({"collision": collision_json(plan.collision)} if plan.collision is not None else {}),
+    }
+
+
+def solver_json(plan: Plan) -> dict:
+    """The plan file's ``solver`` block."""
+    s = plan.solver
+    return {
+        "status": s.status,
+        "iterations": s.iterations,
+        "seconds": s.seconds,
+        "name": "clarabel",
+        "form": s.form,
+        "build_seconds": s.build_seconds,
+        "solves": s.solves,
+        "polished": s.polished,
+        "variables": s.variables,
+        "equalities": s.equalities,
+        "inequalities": s.inequalities,
+        "groups": s.groups,
     }
 
 

@@ -57,6 +57,25 @@ def clearance_line(c, arm: str) -> str:
     return "clearance: " + ("; ".join(parts) if parts else "nothing near")
 
 
+def arm_figures(plan: Plan, name: str) -> dict[str, float]:
+    """What arm ``name``'s hand does, from the control samples: the path length Σ‖p_{s+1} − p_s‖
+    (m), the peak speed max‖v‖ (m/s) and acceleration max‖a‖ (m/s²), the rotation
+    Σ angle(q_s, q_{s+1}) (degrees), the peak angular speed max‖ω‖ (rad/s), and the goal's
+    residuals (m, rad)."""
+    s = plan.arms[name].samples
+    goal = next(r for r in plan.items if r.key == ("goal", name))
+    turned = float(np.sum(quat.angle_between(s.orientation[:-1], s.orientation[1:])))
+    return {
+        "path_m": float(np.sum(np.linalg.norm(np.diff(s.position, axis=0), axis=1))),
+        "peak_speed_m_s": float(np.max(np.linalg.norm(s.velocity, axis=1))),
+        "peak_acceleration_m_s2": float(np.max(np.linalg.norm(s.acceleration, axis=1))),
+        "rotation_deg": float(np.degrees(turned)),
+        "peak_angular_speed_rad_s": float(np.max(np.linalg.norm(s.angular_velocity, axis=1))),
+        "goal_error_m": float(goal.residual),
+        "goal_orientation_error_rad": float(goal.details.get("orientation_error_rad", 0.0)),
+    }
+
+
 def plan_summary(plan: Plan) -> str:
     task, tl = plan.task, plan.timeline
     lines = [
@@ -64,23 +83,18 @@ def plan_summary(plan: Plan) -> str:
         f"{task.duration:g} s, {task.system}, {tl.K} knots every {task.knot_dt * 1e3:g} ms, "
         f"{tl.N} samples every {task.dt * 1e3:g} ms"
     ]
-    for name, ap in plan.arms.items():
-        s = ap.samples
-        path = float(np.sum(np.linalg.norm(np.diff(s.position, axis=0), axis=1)))
-        speed = float(np.max(np.linalg.norm(s.velocity, axis=1)))
-        acc = float(np.max(np.linalg.norm(s.acceleration, axis=1)))
-        goal = next(r for r in plan.items if r.key == ("goal", name))
+    for name in plan.arms:
+        f = arm_figures(plan, name)
         lines.append(
-            f"  arm {name:<8} path {path:.3f} m, peak speed {speed:.3f} m/s, "
-            f"peak acceleration {acc:.3f} m/s^2, goal error {goal.residual:.1e}"
+            f"  arm {name:<8} path {f['path_m']:.3f} m, peak speed {f['peak_speed_m_s']:.3f} m/s, "
+            f"peak acceleration {f['peak_acceleration_m_s2']:.3f} m/s^2, goal error {f['goal_error_m']:.1e}"
         )
-        turned = float(np.sum(quat.angle_between(s.orientation[:-1], s.orientation[1:])))
-        wpeak = float(np.max(np.linalg.norm(s.angular_velocity, axis=1)))
         o = plan.orientation[name] if plan.orientation else None
         how = f", {plan.orientation_method} in {o.steps} step{'s' if o.steps != 1 else ''}" if o else ""
         lines.append(
-            f"               rotation {np.degrees(turned):.1f} deg, peak angular speed {wpeak:.3f} rad/s, "
-            f"goal orientation error {goal.details.get('orientation_error_rad', 0.0):.1e} rad{how}"
+            f"               rotation {f['rotation_deg']:.1f} deg, peak angular speed "
+            f"{f['peak_angular_speed_rad_s']:.3f} rad/s, "
+            f"goal orientation error {f['goal_orientation_error_rad']:.1e} rad{how}"
         )
         if plan.joints is not None:
             lines.append("               " + joint_line(plan.joints[name]))
@@ -113,3 +127,35 @@ def plan_summary(plan: Plan) -> str:
         f"{sv.equalities} equalities, {sv.inequalities} inequalities"
     )
     return "\n".join(lines)
+
+
+def summary_json(plan: Plan) -> dict:
+    """The summary as `fondue plan --json` prints it (docs/json-output.md): the task, its
+    timing, per arm :func:`arm_figures` (with the joints' and the clearance's figures of the
+    plan file), per constraint the plan file's entry, the collision block and the solver."""
+    from fondue_cli.output.planfile import collision_json, item_json, joints_json, solver_json
+
+    task, tl = plan.task, plan.timeline
+    arms: dict[str, dict] = {}
+    for name in plan.arms:
+        arms[name] = dict(arm_figures(plan, name))
+        if plan.joints is not None:
+            joints = joints_json(plan.joints[name])
+            arms[name]["joints"] = {k: v for k, v in joints.items() if k not in ("names", "q", "dq")}
+    return {
+        "ok": True,
+        "exit_code": 0,
+        "task": task.name,
+        "file": task.file,
+        "duration": task.duration,
+        "dt": task.dt,
+        "knot_dt": task.knot_dt,
+        "knots": tl.K,
+        "samples": tl.N,
+        "system": task.system,
+        "arms": arms,
+        "constraints": [item_json(r) for r in plan.constraints],
+        **({"collision": collision_json(plan.collision)} if plan.collision is not None else {}),
+        "solver": solver_json(plan),
+        "cost": plan.cost,
+    }
