@@ -17,8 +17,12 @@ PACKAGE = ROOT / "fondue_cli"
 ORDER = ["cli", "commands", "recipe", "run", "tracking", "backends", "logs", "output", "planning",
          "lqt", "task", "robot", "geometry", "sensors", "base"]
 #: The modules of the package's root and their layer (the root package itself is the base's).
-ROOT_MODULES = {"cli": "cli", "__main__": "cli", "errors": "base", "exceptions": "base",
-                "quiet": "base"}
+#: The Python API (``api``) is a face of the package like the command line: the top layer.
+ROOT_MODULES = {"cli": "cli", "__main__": "cli", "api": "cli", "errors": "base", "exceptions": "base",
+                "quiet": "base", "version": "base"}
+#: The one upward import allowed: the root package re-exports the API, lazily (PEP 562: in
+#: its ``__getattr__`` and under ``if TYPE_CHECKING:``), never when it is imported.
+LAZY_RE_EXPORT = ("fondue_cli", "fondue_cli.api")
 RANK = {name: rank for rank, name in enumerate(ORDER)}
 
 
@@ -68,7 +72,14 @@ def violations(module: str, source: str, is_package: bool = False) -> list[str]:
         return [f"module {module} is in no layer: add its package to ORDER in tests/test_layers.py "
                 "and to README.md's \"How it works\""]
     out = []
-    for target, line in imported(module, ast.parse(source), is_package):
+    tree = ast.parse(source)
+    eager = {line for _, line in imported(module, _run_at_import(tree), is_package)}
+    for target, line in imported(module, tree, is_package):
+        if (module, target) == LAZY_RE_EXPORT:
+            if line in eager:
+                out.append(f"module {module} (line {line}) imports {target} when it is imported: "
+                           "re-export the API lazily (in __getattr__ or under TYPE_CHECKING)")
+            continue
         other = rank_of(target)
         if other is None:
             out.append(f"module {module} (line {line}) imports {target}, which is in no layer")
@@ -76,6 +87,31 @@ def violations(module: str, source: str, is_package: bool = False) -> list[str]:
             out.append(f"module {module} (layer {ORDER[rank]}) imports {target} "
                        f"(layer {ORDER[other]}, above it), line {line}")
     return out
+
+
+def _run_at_import(tree: ast.Module) -> ast.Module:
+    """The statements of ``tree`` that run when the module is imported: without function
+    bodies and ``if TYPE_CHECKING:`` blocks."""
+    def keep(body: list[ast.stmt]) -> list[ast.stmt]:
+        out: list[ast.stmt] = []
+        for node in body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                out += keep(node.orelse)
+                continue
+            if isinstance(node, (ast.If, ast.Try, ast.With, ast.For, ast.While)):
+                for field in ("body", "orelse", "finalbody", "handlers"):
+                    if hasattr(node, field):
+                        setattr(node, field, keep(getattr(node, field)))
+            out.append(node)
+        return out
+
+    import copy
+
+    tree = copy.deepcopy(tree)
+    tree.body = keep(tree.body)
+    return tree
 
 
 def modules() -> list[tuple[str, Path, bool]]:
@@ -127,6 +163,19 @@ def test_the_checker_catches_an_upward_import():
     assert "in no layer" in violations("fondue_cli.somewhere.x", "")[0]
     # a package's own relative import resolves inside it
     assert violations("fondue_cli.backends", "from .base import Stop\n", is_package=True) == []
+
+
+def test_the_api_is_re_exported_lazily_and_only_so():
+    """The root package may import the API only in a function or for type checkers: an
+    eager import, or any other upward import, is found."""
+    lazy = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from fondue_cli.api import plan_task\n" \
+        "def __getattr__(name):\n    from fondue_cli import api\n    return getattr(api, name)\n"
+    assert violations("fondue_cli", lazy, is_package=True) == []
+    eager = violations("fondue_cli", "from fondue_cli.api import plan_task\n", is_package=True)
+    assert len(eager) == 1 and "when it is imported" in eager[0]
+    assert "above it" in violations("fondue_cli", "def f():\n    from fondue_cli.cli import main\n",
+                                    is_package=True)[0]
+    assert violations("fondue_cli", (ROOT / "fondue_cli" / "__init__.py").read_text(), is_package=True) == []
 
 
 def test_the_readme_states_the_same_order():

@@ -21,10 +21,10 @@ from typing import Any
 import click
 import numpy as np
 
-from fondue_cli import __version__
 from fondue_cli.errors import FondueError
 from fondue_cli.exceptions import HandshakeError
 from fondue_cli.output.atomic import write_text
+from fondue_cli.version import __version__
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skipped"
 

@@ -16,7 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from fondue_cli import __version__
+from fondue_cli.version import __version__
 
 #: Distributions whose versions every log records (the ones that change what a run does).
 DEPENDENCIES = ("numpy", "scipy", "clarabel", "pin", "example-robot-data", "pybullet",
