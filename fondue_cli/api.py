@@ -334,9 +334,14 @@ def run_task(task_or_plan: Task | Plan | TaskSource, *, backend: str = "sim", co
     log_file = None if log is None else str(log)
     if log_file and not log_file.endswith((".mcap", ".npz")):
         raise FondueError(f"log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
-    plan = task_or_plan if isinstance(task_or_plan, Plan) else None
-    task = plan.task if plan is not None else (
-        task_or_plan if isinstance(task_or_plan, Task) else load_task(task_or_plan))  # type: ignore[arg-type]
+    plan: Plan | None = None
+    if isinstance(task_or_plan, Plan):
+        plan = task_or_plan
+        task = plan.task
+    elif isinstance(task_or_plan, Task):
+        task = task_or_plan
+    else:
+        task = load_task(task_or_plan)
     info = {"backend": backend, "controller": controller, "model_error": model_error}
     if backend == "franka":
         from fondue_cli.run.robots import parse_robots, run_on_robots

@@ -131,3 +131,25 @@ def test_a_plan_is_written_as_the_command_writes_it(two_arm_plan, tmp_path):
     for key in ("solver", "collision"):
         a.pop(key), b.pop(key)  # wall times and the like
     assert a == b
+
+
+@pytest.mark.usefixtures("pylibfranka")
+def test_run_task_on_the_franka_backend_through_the_emulator(tmp_path):
+    """backend='franka' is `fondue run --backend franka`: the real pylibfranka client against
+    `fondue fci-sim`; the log it writes reads back."""
+    from fondue_cli.backends.fci.testing import Emulator
+
+    path = ROOT / "tasks" / "reach.yaml"
+    task = fondue_cli.load_task(path)
+    with pytest.raises(fondue_cli.FondueError) as e:  # a Plan is tracked in the simulator only
+        fondue_cli.run_task(fondue_cli.plan_task(task), backend="franka", robots={"right": "127.0.0.1"})
+    assert e.value.exit_code == 2
+    with Emulator(["--task", str(path), "--quiet"], arms=1) as emu:
+        result = fondue_cli.run_task(task, backend="franka", robots={"right": emu.addresses[0]},
+                                     log=tmp_path / "franka.mcap")
+    assert result.ok and result.exit_code == 0, result.reason
+    assert result.report["backend"] == "franka" and result.report["realtime"]["missed_cycles"]["right"] == 0
+    assert result.report["arms"]["right"]["position_error_m"]["final"] < 1e-6
+    log = fondue_cli.read_log(tmp_path / "franka.mcap")
+    assert not log.truncated and log.arms["right"].q.shape[1] == 7
+    assert fondue_cli.inspect_log(tmp_path / "franka.mcap").intact

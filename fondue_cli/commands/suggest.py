@@ -8,13 +8,13 @@ best first.
 
 from __future__ import annotations
 
-import difflib
-
 import click
 
 
 def close_matches(name: str, names: list[str], n: int = 2) -> list[str]:
     """The commands among ``names`` closest to the mistyped ``name``, best first (at most ``n``)."""
+    import difflib  # lazy: ~10 ms, only for a mistyped command
+
     return difflib.get_close_matches(name, names, n=n, cutoff=0.6)
 
 
