@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
 
@@ -147,6 +147,10 @@ class Plan:
     own :class:`fondue_cli.planning.plan.Plan`)."""
 
     raw: _plan.Plan
+
+    def __repr__(self) -> str:
+        return (f"Plan(task={self.task.name!r}, arms={self.arms!r}, duration={self.duration!r}, "
+                f"satisfied={self.satisfied!r})")
 
     @property
     def task(self) -> Task:
@@ -295,10 +299,10 @@ class RunResult:
     ok: bool
     reason: str | None
     exit_code: int
-    report: dict[str, Any]
+    report: dict[str, Any] = field(repr=False)
     plan: Plan
     log: Path | None
-    raw: Any
+    raw: Any = field(repr=False)
 
     def summary(self) -> str:
         """The figures ``fondue run`` prints."""
@@ -321,8 +325,10 @@ def run_task(task_or_plan: Task | Plan | TaskSource, *, backend: str = "sim", co
     run's MCAP log (``*.mcap``) or raw arrays (``*.npz``).
 
     A Task is planned from the arms' current poses (a start it does not give is where the
-    arm is); a :class:`Plan` is tracked as it is. Raises FondueError for bad input (2) and an
-    infeasible task (3); a stopped run returns a RunResult with ``ok`` False.
+    arm is); a :class:`Plan` is tracked as it is. Raises FondueError for bad input (2), an
+    infeasible task (3), robots that cannot be reached (1) and a robot's fault before the
+    motion starts (a BackendFault, 4); a run stopped on the way returns a RunResult with
+    ``ok`` False.
     """
     from fondue_cli.run.session import open_sink, run_in_sim
     from fondue_cli.task.model import CONTROLLERS
