@@ -23,7 +23,7 @@ def python_blocks(page: Path) -> list[str]:
     return re.findall(r"^```python\n(.*?)^```", page.read_text(encoding="utf-8"), re.S | re.M)
 
 
-def test_every_example_of_docs_api_md_runs(tmp_path, capsys):
+def test_every_example_of_docs_api_md_runs(capsys):
     """The blocks run in one namespace from the repository's root (their paths are tasks/...)."""
     blocks = python_blocks(API_DOC)
     assert len(blocks) >= 6
@@ -40,7 +40,8 @@ def test_every_example_of_docs_api_md_runs(tmp_path, capsys):
     assert "reach: ik on sim" in out
     assert "duration" in out  # the bad task's first diagnostic
     assert "conflict" in out  # the infeasible one names its conflict
-    assert not (ROOT / "reach-run.mcap").exists()
+    assert namespace["facts"].size_bytes > 10_000  # the log the run wrote, read back
+    assert not Path(namespace["out"]).exists() and not list(ROOT.glob("*.mcap"))  # cleaned up
 
 
 def test_importing_fondue_cli_is_cheap_and_lists_the_api():
