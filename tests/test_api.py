@@ -58,7 +58,9 @@ def test_importing_fondue_cli_is_cheap_and_lists_the_api():
 
 def test_the_api_names_resolve_and_do_not_shadow_subpackages():
     import fondue_cli.run.loop  # the subpackage `run` is imported: fondue_cli.run is it, not the API
+    from fondue_cli import api
 
+    assert set(fondue_cli.__all__) == set(api.__all__) | {"__version__"}  # one list, re-exported whole
     for name in fondue_cli.__all__:
         assert getattr(fondue_cli, name) is not None
     assert fondue_cli.run_task.__module__ == "fondue_cli.api"
