@@ -7,6 +7,8 @@ it, on the same ``message_log_time`` timeline:
 * ``/fondue/ARM/planned_path`` and ``/fondue/ARM/measured_path``: LineStrips3D in ``world``;
 * ``/fondue/scene/NAME``: the scene objects (Boxes3D, Ellipsoids3D, Cylinders3D) in ``world``;
 * ``/fondue/ARM/torque_fraction``: τ_i / τ_max,i per joint with the ±1 limits as series;
+* ``/fondue/ARM/robot``: the arm itself, its URDF's link meshes at its base, moved by the
+  logged joint states (:mod:`fondue_cli.logs.arms_view`);
 
 and a blueprint: the 3-D scene on the left; tracking error, torques against limits and
 temperature plots on the right, the event log below. ``--rrd`` writes all of it to a file
@@ -42,7 +44,8 @@ def blueprint(arms: list[str], sensors: list[str]):
     temperature = [f"/sensors/{s}/temperature" for s in sensors] or ["/sensors/**"]
     scene = ["/tf/**", "/tf_static/**", "/fondue/scene/**"]
     for a in arms:
-        scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path"]
+        scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path",
+                  f"/fondue/{a}/robot/**"]
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
@@ -104,6 +107,8 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
                 rec.spawn(default_blueprint=bp)
             rec.log_file_from_path(str(src_for_rerun))
             added = _extras(rec, data)
+            added["arm_links"] = _arms(rec, data, Path(tmpdir or stack.enter_context(tempfile.TemporaryDirectory(
+                prefix="fondue-view-"))))
             try:
                 rec.flush(timeout_sec=120.0 if rrd is not None else 20.0)
             except Exception as err:
@@ -118,6 +123,19 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
             import shutil
 
             shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _arms(rec, data, directory: Path) -> dict[str, list[str]]:
+    """Each arm with joint states drawn from the URDF, moving with them (:mod:`.arms_view`)."""
+    from fondue_cli.logs.arms_view import display_urdf, log_arm
+
+    urdf = display_urdf(directory)
+    out = {}
+    for name, a in data.arms.items():
+        if len(a.t):
+            ns = data.start_ns + np.round(a.t * 1e9).astype(np.int64)
+            out[name] = log_arm(rec, urdf, name, ch.base_frame(name), ns, a.q, TIMELINE)["links"]
+    return out
 
 
 def _extras(rec, data) -> dict:
