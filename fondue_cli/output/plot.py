@@ -1,9 +1,23 @@
 """`fondue plan --plot plan.png`: the plan drawn for a person.
 
 Left: the 3-D path of every arm with its start, goal and constraint markers (via points,
-approach lines, meeting points, keep-out spheres, half-space planes, boxes). Right:
-position, velocity and acceleration against time, per axis, with the knots of point
-constraints marked.
+approach lines, meeting points, keep-out spheres, half-space planes, boxes). Right, against
+time, with the knots of point constraints marked:
+
+* position, velocity (and speed), acceleration (held between knots: steps) per axis;
+* jerk: the finite-difference jerk ``(a_{s+1} − a_s)/dt`` of the 1 kHz samples per axis — 0
+  between knots, the acceleration's steps at the knots, and at the end its drop to 0
+  (:func:`.plot_panels.jerk`), on a symmetric-log axis (linear within ±1 m/s³);
+* rotation: the angle from the start orientation and the angular speed;
+* clearance: each arm's smallest distance to the scene, the table and the other arms (its
+  planned joints' capsules), with the clearance of the closest pair dashed and the plan's
+  closest pair marked (:func:`.plot_panels.clearance_curves`);
+* joints: each joint's q(t) as a fraction of its range, 0 and 1 the position limits.
+
+A quantity constant to round-off (span below :data:`TOLERANCES` in the panel's unit, or 1e-9
+of its size) is drawn flat, on an axis of sensible width (:func:`.plot_panels.settle_constant`).
+:func:`plan_figure` builds the figure (its axes named by :data:`PANELS`), :func:`plot_plan`
+writes it.
 """
 
 from __future__ import annotations
@@ -12,27 +26,60 @@ import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.output.atomic import atomic_path
+from fondue_cli.output.plot_panels import (
+    ARM_COLORS,
+    clearance_curves,
+    draw_clearance,
+    draw_fractions,
+    jerk,
+    settle_constant,
+)
 from fondue_cli.planning.plan import Plan
 from fondue_cli.task import model as m
 
 AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")
-ARM_COLORS = ("tab:orange", "tab:purple", "tab:cyan", "tab:brown")
+#: The time panels, top to bottom (each Axes' label).
+PANELS = ("position", "velocity", "acceleration", "jerk", "rotation", "clearance", "joints")
+#: The jerk axis is linear within ± this (m/s³) and logarithmic beyond: the knots' steps and
+#: the end's (the acceleration drops to 0 at the last sample) differ by orders of magnitude.
+JERK_LINEAR = 1.0
+#: Per panel: (span under which a line is constant, smallest half-height of a flat panel), in
+#: the panel's unit (m, m/s, m/s², m/s³, deg and deg/s).
+TOLERANCES = {"position": (1e-9, 0.01), "velocity": (1e-9, 0.01), "acceleration": (1e-9, 0.1),
+              "jerk": (1e-6, 1.0), "rotation": (1e-9, 1.0)}
 
 
 def plot_plan(plan: Plan, path: str) -> None:
+    """Draw ``plan`` into the PNG ``path`` (:func:`plan_figure`)."""
+    import matplotlib.pyplot as plt
+
+    fig = plan_figure(plan)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+
+
+def plan_figure(plan: Plan, clearance=None):
+    """The figure of ``plan`` (module docstring); ``clearance``: precomputed
+    :func:`.plot_panels.clearance_curves` (default: computed here from the plan's joints)."""
     import matplotlib  # lazy: matplotlib, ~0.6 s, only to draw
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     task = plan.task
-    fig = plt.figure(figsize=(15, 10), dpi=110)
-    gs = fig.add_gridspec(4, 2, width_ratios=(1.25, 1.0), hspace=0.38, wspace=0.18)
-    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
-    axp = fig.add_subplot(gs[0, 1])
-    axv = fig.add_subplot(gs[1, 1], sharex=axp)
-    axa = fig.add_subplot(gs[2, 1], sharex=axp)
-    axo = fig.add_subplot(gs[3, 1], sharex=axp)
+    fig = plt.figure(figsize=(15, 17), dpi=100)
+    gs = fig.add_gridspec(len(PANELS), 2, width_ratios=(1.25, 1.0), hspace=0.45, wspace=0.18)
+    ax3 = fig.add_subplot(gs[:5, 0], projection="3d")
+    ax3.set_label("path")
+    axes = {}
+    for i, name in enumerate(PANELS):
+        ax = fig.add_subplot(gs[i, 1], sharex=axes["position"] if axes else None)
+        ax.set_label(name)
+        axes[name] = ax
+    axp, axv, axa, axj, axo = (axes[n] for n in PANELS[:5])
 
     styles = ("-", "--", ":", "-.")
     for i, (name, ap) in enumerate(plan.arms.items()):
@@ -44,18 +91,25 @@ def plot_plan(plan: Plan, path: str) -> None:
         ax3.scatter(*s.position[-1], color=color, marker="*", s=160, edgecolor="k", zorder=5)
         _gripper_axes(ax3, s.position, s.orientation)
         ls = styles[i % len(styles)]
+        j = jerk(s.acceleration, plan.timeline.dt)
         for c in range(3):
             axp.plot(s.t, s.position[:, c], ls, color=AXIS_COLORS[c], lw=1.4,
                      label=f"{name} {'xyz'[c]}")
             axv.plot(s.t, s.velocity[:, c], ls, color=AXIS_COLORS[c], lw=1.2)
             axa.plot(s.t, s.acceleration[:, c], ls, color=AXIS_COLORS[c], lw=1.0,
                      drawstyle="steps-post")
+            axj.plot(s.t[:-1], j[:, c], ls="none", marker="os^D"[i % 4], ms=1.5 + i, color=AXIS_COLORS[c],
+                     label=f"{name} {'xyz'[c]}")
         axv.plot(s.t, np.linalg.norm(s.velocity, axis=1), ls, color="k", lw=1.6,
                  label=f"{name} speed")
         angle = quat.angle_between(np.broadcast_to(s.orientation[0], s.orientation.shape), s.orientation)
         axo.plot(s.t, np.degrees(angle), ls, color=color, lw=1.6, label=f"{name} angle from start")
         axo.plot(s.t, np.degrees(np.linalg.norm(s.angular_velocity, axis=1)), ls, color="0.4", lw=1.0,
                  label=f"{name} angular speed [deg/s]")
+    flat = {name: settle_constant(axes[name], tol, floor) for name, (tol, floor) in TOLERANCES.items()}
+    draw_clearance(axes["clearance"], list(plan.arms), clearance_curves(plan) if clearance is None else clearance,
+                   why="no joint plan: no clearance" if plan.joints is None else "nothing to keep clear of")
+    _joints_panel(axes["joints"], plan)
 
     for obj in task.objects.values():
         _object_3d(ax3, obj)
@@ -63,13 +117,13 @@ def plot_plan(plan: Plan, path: str) -> None:
         _constraint_3d(ax3, plan, c)
         t = getattr(c, "t", None)
         if t is not None:
-            for ax in (axp, axv, axa, axo):
+            for ax in axes.values():
                 ax.axvline(t, color="0.5", lw=0.8, ls=":")
             axp.annotate(f"{c.index}:{c.type}", (t, axp.get_ylim()[1]), fontsize=7,
                          rotation=90, va="top", ha="right", color="0.3")
         w = getattr(c, "window", None)
         if w is not None and (w.t0 > 0 or w.t1 < task.duration):
-            for ax in (axp, axv, axa, axo):
+            for ax in axes.values():
                 ax.axvspan(w.t0, w.t1, color="0.85", alpha=0.4, lw=0)
 
     ax3.set_xlabel("x [m]")
@@ -82,23 +136,36 @@ def plot_plan(plan: Plan, path: str) -> None:
     axp.set_ylabel("position [m]")
     axv.set_ylabel("velocity [m/s]")
     axa.set_ylabel("accel. [m/s²]" if task.order == 2 else "(single integrator)")
+    axj.set_ylabel("jerk [m/s³]")
+    if not flat["jerk"]:
+        axj.set_yscale("symlog", linthresh=JERK_LINEAR)
+    axj.set_title(f"jerk (a[s+1] − a[s]) / dt, a dot per 1 ms: 0 between knots, the acceleration's steps at "
+                  f"the knots (linear within ±{JERK_LINEAR:g}, logarithmic beyond)", fontsize=8)
     axo.set_ylabel("rotation [deg]")
-    axo.set_xlabel("time [s]")
+    axes["joints"].set_xlabel("time [s]")
     axo.legend(fontsize=7, loc="best")
     axp.legend(fontsize=7, ncol=3, loc="best")
     axv.legend(fontsize=7, loc="best")
-    for ax in (axp, axv, axa, axo):
+    for ax in axes.values():
         ax.grid(alpha=0.3)
     sv = plan.solver
     ok = "all constraints met" if plan.satisfied else "SOME CONSTRAINTS MISSED"
     fig.suptitle(f"{task.name}: {task.duration:g} s, {task.system}, knots every "
                  f"{task.knot_dt * 1e3:g} ms — {sv.status}, {sv.seconds * 1e3:.1f} ms, {ok}",
                  fontsize=12)
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, bbox_inches="tight")
-    finally:
-        plt.close(fig)
+    return fig
+
+
+def _joints_panel(ax, plan: Plan) -> None:
+    """Each joint's q(t) as a fraction of its range; 0 and 1 the limits."""
+    ax.set_ylabel("q / range")
+    if plan.joints is None:
+        ax.text(0.5, 0.5, "no joint plan", ha="center", va="center", transform=ax.transAxes, color="0.4")
+        return
+    names = list(plan.arms)
+    for arm, jt in plan.joints.items():
+        draw_fractions(ax, jt.t, jt.q, arm, ARM_COLORS[names.index(arm) % len(ARM_COLORS)])
+    ax.set_title("joints: (q − q_min) / (q_max − q_min); 0 and 1 the position limits", fontsize=8)
 
 
 def _gripper_axes(ax, p: np.ndarray, q: np.ndarray, n: int = 8, length: float = 0.05) -> None:
