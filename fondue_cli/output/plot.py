@@ -22,6 +22,8 @@ writes it.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
@@ -74,7 +76,7 @@ def plan_figure(plan: Plan, clearance=None):
     gs = fig.add_gridspec(len(PANELS), 2, width_ratios=(1.25, 1.0), hspace=0.45, wspace=0.18)
     ax3 = fig.add_subplot(gs[:5, 0], projection="3d")
     ax3.set_label("path")
-    axes = {}
+    axes: dict[str, Any] = {}
     for i, name in enumerate(PANELS):
         ax = fig.add_subplot(gs[i, 1], sharex=axes["position"] if axes else None)
         ax.set_label(name)
