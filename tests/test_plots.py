@@ -127,3 +127,61 @@ def test_settle_constant_flattens_round_off_and_leaves_motion_alone():
     fig.canvas.draw()
     assert a.yaxis.get_offset_text().get_text() == ""
     plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def vase_run():
+    from fondue_cli.logs.plot import data_from_record, run_clearance, run_figure
+    from fondue_cli.run.session import run_in_sim
+    from fondue_cli.task.load import load_task
+
+    done = run_in_sim(load_task(ROOT / "tasks" / "vase.yaml"))
+    r = done.result
+    cl = run_clearance(r.record, r.plan, r.clearance_seen)
+    fig = run_figure(data_from_record(r.record, r.plan), cl)
+    yield r, cl, {ax.get_label(): ax for ax in fig.axes}
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_a_runs_clearance_panel_is_the_plans_on_the_runs_clock_with_the_simulators(vase_run):
+    from fondue_cli.logs.record import TRACK
+
+    r, cl, axes = vase_run
+    assert r.ok
+    a = r.record.arms["right"].arrays()
+    first = np.flatnonzero(a["phase"] == TRACK)[0]
+    assert a["k"][first] == 0 and cl.t_offset == a["t"][first] > 0.5  # after the approach and settle
+    t, d = _line(axes["clearance"], "right: closest")
+    want, _, t_min = r.plan.collision.per_arm["right"]
+    assert d.min() == pytest.approx(want, abs=1e-12)
+    assert t[np.argmin(d)] == pytest.approx(cl.t_offset + t_min, abs=1e-9)
+    seen = [c for c in axes["clearance"].collections if str(c.get_label()).startswith("simulator's closest")]
+    assert len(seen) == 1 and r.clearance_seen is not None
+    assert list(seen[0].get_offsets()[0]) == pytest.approx([r.clearance_seen[3], r.clearance_seen[0]])
+
+
+def test_a_runs_joints_panel_draws_the_measured_q_against_the_limits(vase_run):
+    r, _, axes = vase_run
+    a = r.record.arms["right"].arrays()
+    lines = [ln for ln in axes["joints"].get_lines() if len(ln.get_ydata()) == len(a["t"])]
+    assert len(lines) == 7
+    for j, ln in enumerate(lines):
+        assert np.allclose(ln.get_xdata(), a["t"])
+        assert np.allclose(ln.get_ydata(), (a["q"][:, j] - Q_MIN[j]) / (Q_MAX[j] - Q_MIN[j]), atol=1e-15)
+
+
+def test_a_logs_figure_says_it_has_no_clearance(tmp_path):
+    from fondue_cli.logs.load import load_log
+    from fondue_cli.logs.plot import run_figure
+
+    from test_log_helpers import write_run
+
+    fig = run_figure(load_log(write_run(tmp_path / "run.mcap"), pose_every=10))
+    axes = {ax.get_label(): ax for ax in fig.axes}
+    assert any("no clearance in a log" in t.get_text() for t in axes["clearance"].texts)
+    assert len([ln for ln in axes["joints"].get_lines() if len(ln.get_ydata()) > 2]) == 14  # 2 arms x 7 joints
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

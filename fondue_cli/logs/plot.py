@@ -6,6 +6,13 @@ CI artefacts:
 * 3-D: each arm's planned path (line) and measured tool path, scene objects (world frame).
 * tracking error against time: position (mm) and orientation (mrad), per arm.
 * joint torques against their limits: τ_i / τ_max,i per joint (±1 = the limit).
+* joint positions against their limits: (q − q_min) / (q_max − q_min) of the measured
+  joints (0 and 1 = the limits).
+* clearance (``fondue run --plot``): each arm's closest distance to the scene, the table and
+  the other arms over the plan, from the planned joints
+  (:func:`fondue_cli.output.plot_panels.clearance_curves`), on the run's time axis, with the
+  closest pair the simulator saw while tracking (its meshes, every 10 ms) marked; a log holds
+  no clearance, so ``fondue log plot`` says so in the panel.
 * temperatures (°C) against time, when the log has any.
 
 Steps (started, failed) are marked on the time axes. :func:`plot_log` reads a log file;
@@ -15,6 +22,7 @@ and its plan.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -46,9 +54,38 @@ def plot_log(log: str | Path, out: str | Path) -> LogData:
     return data
 
 
-def plot_run(record: RunRecord, plan: Plan, out: str | Path) -> None:
-    """Draw a finished run (``fondue run --plot``) without writing a log first."""
-    plot_data(data_from_record(record, plan), out)
+@dataclass(frozen=True)
+class RunClearance:
+    """The clearance panel of a run: the plan's per-arm curves, the run time of the plan's
+    t = 0 (``t_offset``, s), and the simulator's closest pair (distance m, body, body, t s)."""
+
+    curves: dict
+    t_offset: float
+    seen: tuple[float, str, str, float] | None = None
+
+
+def plot_run(record: RunRecord, plan: Plan, out: str | Path,
+             seen: tuple[float, str, str, float] | None = None) -> None:
+    """Draw a finished run (``fondue run --plot``) without writing a log first; ``seen``: the
+    simulator's closest pair while tracking, if it watched."""
+    plot_data(data_from_record(record, plan), out, run_clearance(record, plan, seen))
+
+
+def run_clearance(record: RunRecord, plan: Plan, seen=None) -> RunClearance | None:
+    """The plan's clearance curves on the run's time axis: the tracked sample k is the plan's
+    t = k dt, so t_run = t_offset + t with t_offset = t_run(first tracked row) − k dt."""
+    from fondue_cli.output.plot_panels import clearance_curves
+
+    if plan.joints is None:
+        return None
+    offset = 0.0
+    for rec in record.arms.values():
+        a = rec.arrays()
+        tr = np.flatnonzero(a["phase"] == TRACK)
+        if len(tr):
+            offset = float(a["t"][tr[0]] - a["k"][tr[0]] * plan.timeline.dt)
+            break
+    return RunClearance(clearance_curves(plan), offset, seen)
 
 
 def data_from_record(record: RunRecord, plan: Plan) -> LogData:
@@ -80,18 +117,42 @@ def data_from_record(record: RunRecord, plan: Plan) -> LogData:
     return LogData("", 0, arms, {}, None, objects, events, False)
 
 
-def plot_data(data: LogData, out: str | Path) -> None:
+def plot_data(data: LogData, out: str | Path, clearance: RunClearance | None = None) -> None:
+    """Draw ``data`` into the PNG ``out`` (:func:`run_figure`)."""
+    import matplotlib.pyplot as plt
+
+    fig = run_figure(data, clearance)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+
+
+#: The time panels, top to bottom (each Axes' label).
+PANELS = ("tracking error", "torques", "joints", "clearance", "temperature")
+
+
+def run_figure(data: LogData, clearance: RunClearance | None = None):
+    """The run's figure (module docstring); its Axes are labelled ``path`` and :data:`PANELS`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(15, 10), dpi=100)
-    gs = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.0), hspace=0.35, wspace=0.18)
-    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
+    from fondue_cli.output.plot_panels import draw_clearance, draw_fractions
+
+    fig = plt.figure(figsize=(15, 15), dpi=100)
+    gs = fig.add_gridspec(len(PANELS), 2, width_ratios=(1.1, 1.0), hspace=0.45, wspace=0.18)
+    ax3 = fig.add_subplot(gs[:3, 0], projection="3d")
     axe = fig.add_subplot(gs[0, 1])
     axt = fig.add_subplot(gs[1, 1], sharex=axe)
-    axc = fig.add_subplot(gs[2, 1], sharex=axe)
+    axq = fig.add_subplot(gs[2, 1], sharex=axe)
+    axd = fig.add_subplot(gs[3, 1], sharex=axe)
+    axc = fig.add_subplot(gs[4, 1], sharex=axe)
+    ax3.set_label("path")
+    for ax, name in zip((axe, axt, axq, axd, axc), PANELS):
+        ax.set_label(name)
     title = Path(data.path).name if data.path else "run"
     if data.truncated:
         title += " (truncated: what could be recovered)"
@@ -108,6 +169,8 @@ def plot_data(data: LogData, out: str | Path) -> None:
             pts.append(a.position)
         _error_panel(axe, a, name, color)
         _torque_panel(axt, a, name, color, first=i == 0)
+        if len(a.t):
+            draw_fractions(axq, a.t, a.q, name, color)
     for o in data.objects:
         _object(ax3, o)
         pts.append(o["position"][None, :])
@@ -128,6 +191,18 @@ def plot_data(data: LogData, out: str | Path) -> None:
     axt.set_ylim(-1.1, 1.1)
     axt.set_ylabel("τ / τ_max")
     axt.set_title("joint torques / their limits (±1; 87 N m joints 1-4, 12 N m 5-7)")
+    axq.set_ylabel("q / range")
+    axq.set_title("measured joints: (q − q_min) / (q_max − q_min); 0 and 1 the position limits")
+    names = list(data.arms)
+    if clearance is None:
+        draw_clearance(axd, names, {}, why="no clearance in a log: fondue run --plot draws the plan's")
+    else:
+        draw_clearance(axd, names, clearance.curves, clearance.t_offset)
+        if clearance.seen is not None:
+            d, a_body, b_body, t_seen = clearance.seen
+            axd.scatter([t_seen], [d], marker="x", s=60, color="k", zorder=6,
+                        label=f"simulator's closest (meshes): {d * 100:.1f} cm, {a_body} – {b_body}")
+            axd.legend(fontsize=7, loc="best")
     if data.temperatures:
         for sensor, (t, c) in data.temperatures.items():
             axc.plot(t, c, lw=1.5, label=sensor)
@@ -140,16 +215,12 @@ def plot_data(data: LogData, out: str | Path) -> None:
     axc.set_title("temperature")
     for e in data.events:
         if e["kind"] in ("step_started", "phase"):
-            for ax in (axe, axt, axc):
+            for ax in (axe, axt, axq, axd, axc):
                 ax.axvline(e["t_s"], color="0.6", lw=0.6, ls=":")
         elif e["level"] in ("error", "fatal"):
-            for ax in (axe, axt, axc):
+            for ax in (axe, axt, axq, axd, axc):
                 ax.axvline(e["t_s"], color="tab:red", lw=1.0)
-    try:
-        with atomic_path(out) as tmp:
-            fig.savefig(tmp, bbox_inches="tight")
-    finally:
-        plt.close(fig)
+    return fig
 
 
 def _error_panel(ax, a: ArmData, name: str, color: str) -> None:

@@ -82,7 +82,7 @@ def finish(done: FinishedRun, sink: McapSink | None, *, log_file: str | None = N
     if plot_file:
         from fondue_cli.logs.plot import plot_run  # lazy: the log readers (mcap, protobuf), ~60 ms, for --plot only
 
-        plot_run(result.record, result.plan, plot_file)
+        plot_run(result.record, result.plan, plot_file, seen=result.clearance_seen)
     echo(format_summary(report))
     if report_file:
         write_text(report_file, json.dumps(report, indent=2) + "\n")
