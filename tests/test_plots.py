@@ -185,3 +185,31 @@ def test_a_logs_figure_says_it_has_no_clearance(tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_a_recipes_figure_marks_each_motions_clearance_and_draws_its_joints(vase_run):
+    """The recipe's figure from a real simulated motion as its step (a recipe's motions are
+    runs like this one): the planned closest pair and the simulator's on the kitchen's clock."""
+    from fondue_cli.recipe.plot import recipe_figure
+    from fondue_cli.recipe.runner import RecipeResult, StepResult
+
+    r, cl, _ = vase_run
+    steps = [StepResult("0", "wait", "wait", True, 1.0), StepResult("1", "move", "move", True, r.duration_s, run=r)]
+    result = RecipeResult(recipe=None, steps=steps, temperatures=[(0.0, 20.0), (5.0, 21.0)])  # type: ignore[arg-type]
+    fig = recipe_figure(result, {"task": "vase", "ok": True, "steps": [{}, {}], "duration_s": 6.0})
+    axes = {ax.get_label(): ax for ax in fig.axes}
+    planned = [c for c in axes["clearance"].collections if c.get_label() == "planned: right"]
+    want, _, t_min = r.plan.collision.per_arm["right"]
+    assert len(planned) == 1
+    assert list(planned[0].get_offsets()[0]) == pytest.approx([cl.t_offset + t_min, want], abs=1e-12)
+    dashes = [c for c in axes["clearance"].collections if c.get_paths() and c.get_offsets()[0][1] == 0.02]
+    assert len(dashes) == 1 and dashes[0].get_offsets()[0][0] == pytest.approx(cl.t_offset + t_min)  # the default
+    crosses = [c for c in axes["clearance"].collections if c.get_label() == "simulator"]
+    assert list(crosses[0].get_offsets()[0]) == pytest.approx([r.clearance_seen[3], r.clearance_seen[0]])
+    a = r.record.arms["right"].arrays()
+    lines = [ln for ln in axes["joints"].get_lines() if len(ln.get_ydata()) == len(a["t"])]
+    assert len(lines) == 7
+    assert np.allclose(lines[3].get_ydata(), (a["q"][:, 3] - Q_MIN[3]) / (Q_MAX[3] - Q_MIN[3]), atol=1e-15)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
