@@ -88,7 +88,7 @@ def repair(log_file: str, output: str) -> None:
               help="The address the viewer fondue starts listens on (the loopback: only this "
               "computer can send it data).")
 def view(log_file: str, rrd_file: str | None, bind: str) -> None:
-    """Open LOG in Rerun: 3-D scene with planned and measured paths, error/torque/temperature plots.
+    """Open LOG in Rerun: 3-D scene with the arms, planned and measured paths; error/torque/temperature plots.
 
     Without a display (no DISPLAY or WAYLAND_DISPLAY), says so at once and how to look at the
     log anyway: --rrd writes a recording, which Rerun's web viewer can serve on the loopback.
