@@ -102,6 +102,8 @@ def test_view_rrd_has_the_layout_and_the_paths(log, tmp_path, run_cli):
         assert "LineStrips3D:strips" in e[f"/fondue/{arm}/measured_path"]
         assert "Scalars:scalars" in e[f"/fondue/{arm}/torque_fraction"]
         assert "Scalars:scalars" in e[f"/arms/{arm}/tracking_error/position"]
+        assert "Asset3D:blob" in e[f"/fondue/{arm}/robot/visual_geometries/panda_link4/visual_0"]  # the arm
+        assert "Transform3D:quaternion" in e[f"/fondue/{arm}/robot/joints/panda_joint4"]
     assert "InstancePoses3D:translations" in e["/arms/left/pose"]
     assert "Measurements:values" in e["/sensors/pot/temperature"]
     assert "ViewportBlueprint:root_container" in e["/viewport"]  # the blueprint came along

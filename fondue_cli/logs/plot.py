@@ -119,9 +119,9 @@ def data_from_record(record: RunRecord, plan: Plan) -> LogData:
 
 def plot_data(data: LogData, out: str | Path, clearance: RunClearance | None = None) -> None:
     """Draw ``data`` into the PNG ``out`` (:func:`run_figure`)."""
-    import matplotlib.pyplot as plt
-
     fig = run_figure(data, clearance)
+    import matplotlib.pyplot as plt  # after the figure's function chose the Agg backend
+
     try:
         with atomic_path(out) as tmp:
             fig.savefig(tmp, bbox_inches="tight")

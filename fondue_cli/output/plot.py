@@ -53,9 +53,9 @@ TOLERANCES = {"position": (1e-9, 0.01), "velocity": (1e-9, 0.01), "acceleration"
 
 def plot_plan(plan: Plan, path: str) -> None:
     """Draw ``plan`` into the PNG ``path`` (:func:`plan_figure`)."""
-    import matplotlib.pyplot as plt
-
     fig = plan_figure(plan)
+    import matplotlib.pyplot as plt  # after the figure's function chose the Agg backend
+
     try:
         with atomic_path(path) as tmp:
             fig.savefig(tmp, bbox_inches="tight")

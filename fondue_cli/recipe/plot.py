@@ -29,9 +29,9 @@ PANELS = ("temperature", "tracking error", "joints", "clearance")
 
 
 def plot_recipe(result, report: dict, path: str) -> None:
-    import matplotlib.pyplot as plt
-
     fig = recipe_figure(result, report)
+    import matplotlib.pyplot as plt  # after the figure's function chose the Agg backend
+
     try:
         with atomic_path(path) as tmp:
             fig.savefig(tmp, bbox_inches="tight")
