@@ -202,7 +202,7 @@ def run_figure(data: LogData, clearance: RunClearance | None = None):
             d, a_body, b_body, t_seen = clearance.seen
             axd.scatter([t_seen], [d], marker="x", s=60, color="k", zorder=6,
                         label=f"simulator's closest (meshes): {d * 100:.1f} cm, {a_body} – {b_body}")
-            axd.legend(fontsize=7, loc="best")
+            axd.legend(fontsize=7, loc="upper right")
     if data.temperatures:
         for sensor, (t, c) in data.temperatures.items():
             axc.plot(t, c, lw=1.5, label=sensor)

@@ -151,7 +151,7 @@ def draw_clearance(ax, names: list[str], curves: dict[str, ArmClearance], t_offs
     ax.set_ylim(min(0.0, *(cv.minimum for cv in curves.values())) - 0.005, cap * 1.05)
     ax.set_title(f"clearance: each arm's closest distance to the scene, table, other arms "
                  f"(exact below {cap * 100:.0f} cm)", fontsize=8)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper right")  # "best" searches every point: ~1 s per figure
 
 
 def draw_fractions(ax, t: np.ndarray, q: np.ndarray, arm: str, color: str) -> None:
@@ -166,4 +166,4 @@ def draw_fractions(ax, t: np.ndarray, q: np.ndarray, arm: str, color: str) -> No
     ax.axhline(0.0, color="k", lw=0.8)
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_ylim(-0.05, 1.05)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper right")  # "best" searches every point: ~1 s per figure

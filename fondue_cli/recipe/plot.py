@@ -91,7 +91,7 @@ def recipe_figure(result, report: dict):
     ax_t.legend(loc="lower right")
     ax_e.legend(loc="upper right")
     if ax_d.get_legend_handles_labels()[0]:
-        ax_d.legend(fontsize=7, loc="best")
+        ax_d.legend(fontsize=7, loc="upper right")
     for ax in axs:
         ax.grid(alpha=0.3)
     fig.suptitle(f"recipe '{report['task']}': {'done' if report['ok'] else 'stopped'} — "
