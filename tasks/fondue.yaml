@@ -25,9 +25,10 @@ steps:
         right:
           goal: {relative_to: wine_bottle.grasp, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}
       constraints:
-        - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}   # from the side
+        # from the side: back along the fingers' approach axis (the grasp frame's z), turned before
+        - {type: approach, arm: right, at: 0.7, axis: [0, 0, -1], distance: 0.10, relative_to: wine_bottle.grasp}
         - {type: halfspace, arm: right, normal: [0, 0, 1], offset: 0.03}           # above the table
-        - {type: orientation_via, arm: right, at: 0.7, orientation: {rpy_deg: [0, 90, -40]}}  # turned before
+        - {type: orientation_via, arm: right, at: 0.7, orientation: {w: 1, x: 0, y: 0, z: 0}, relative_to: wine_bottle.grasp}
     on_failure: {retry: 1}
   - name: grasp the bottle
     gripper: {arm: right, grasp: wine_bottle.grasp}
@@ -73,7 +74,7 @@ steps:
     move:
       duration: 2.0
       arms:
-        right: {goal: {relative_to: bottle_place, position: [-0.08, 0.07, 0.12]}}   # back and up
+        right: {goal: {relative_to: wine_bottle.grasp, position: [-0.10, 0.0, -0.11]}}   # up (-x) and back (-z)
   # -- 2. warm the wine ------------------------------------------------------------------
   - name: warm the wine to 73 degrees C
     wait: {until: "pot_temperature >= 73", timeout: 900}
@@ -134,7 +135,7 @@ steps:
           goal: {relative_to: spatula.grasp, position: [0, 0, 0], orientation: {w: 1, x: 0, y: 0, z: 0}}
       constraints:
         - {type: approach, arm: left, at: 0.7, axis: [0, 0, 1], distance: 0.08}
-        - {type: approach, arm: right, at: 0.7, axis: [-0.766, 0.643, 0], distance: 0.10}
+        - {type: approach, arm: right, at: 0.7, axis: [0, 0, -1], distance: 0.10, relative_to: spatula.grasp}
         - {type: separation, arms: [left, right], distance: 0.25}   # the hands never close
   - name: hold the pot
     gripper: {arm: left, grasp: caquelon.handle}

@@ -202,7 +202,7 @@ def plan_task(task: m.Task, form: str = "sparse", orientation: str = "sqp", *,
                     hand_rows += new
                     rounds += 1
                     continue
-            raise FondueError(joint_diagnostics(task, err), exit_code=3) from None
+            raise FondueError(joint_diagnostics(task, err, moved=_moved_for(hand_rows, task.dt)), exit_code=3) from None
     tl = groups[0].timeline
     items = _reports(task, groups, arms, orientations, rotations)
     stats = [g.stats for g in groups]
@@ -313,16 +313,36 @@ def _hand_paths(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: di
     return paths, seeds
 
 
-def joint_diagnostics(task: m.Task, err: JointPlanError, then: JointPlanError | None = None) -> list[Diagnostic]:
+def _moved_for(rows: list[HandRow], dt: float) -> list[str]:
+    """The clearances the hands' path was moved for (their items' labels, which name the two
+    bodies), each with the span of time of its rows."""
+    spans: dict[str, list[float]] = {}
+    for row in rows:
+        t = row.s * dt
+        lo_hi = spans.setdefault(row.item.label, [t, t])
+        lo_hi[0], lo_hi[1] = min(lo_hi[0], t), max(lo_hi[1], t)
+    return [f"{label}, {lo:.2f}-{hi:.2f} s" for label, (lo, hi) in spans.items()]
+
+
+def joint_diagnostics(task: m.Task, err: JointPlanError, then: JointPlanError | None = None,
+                      moved: list[str] | None = None) -> list[Diagnostic]:
     """Why the arm cannot follow the planned path, at the task item nearest in time (the
     goal, a via, an approach ... that puts the hand where the arm cannot follow); ``then``:
-    what went wrong with the hands' path moved away from it, when that is something else."""
+    what went wrong with the hands' path moved away from it, when that is something else;
+    ``moved``: the clearances (the two bodies) the hands' path had been moved for, which is
+    then what brought the path there."""
     near = _nearest_item(task, err.arm, err.t)
     hint = _JOINT_HINTS.get(err.kind)
     if then is not None and then is not err:
         hint = (f"moving the hands' path to keep clear was tried: then {then.message}"
                 + (f"; {hint}" if hint else ""))
-    out = [Diagnostic(err.message, None, hint, task.file)]
+    message = err.message
+    if moved:
+        message += f", on the hands' path moved to keep {'; '.join(moved)}"
+        hint = ("the bodies named cannot pass each other on the way asked: move the object, the "
+                "targets or the base, or give the pair a smaller clearance"
+                + (f"; {_JOINT_HINTS[err.kind]}" if err.kind in _JOINT_HINTS and err.kind != "clearance" else ""))
+    out = [Diagnostic(message, None, hint, task.file)]
     if near is not None:
         label, mark = near
         out.append(Diagnostic(f"nearest target in time: {label}", mark, None, task.file))

@@ -75,8 +75,7 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "control_step_us": stats(st, ("median", "p99", "max")),
         "arms": _arm_figures(result),
         "log": log,
-        "steps": [{"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
-                   "reason": s.reason, "attempts": s.attempts} for s in result.steps],
+        "steps": [_step(s) for s in result.steps],
         "tracked_motion_s": tracked,
         "physics_s": world.physics_steps * world.dt,
         "fast_forwarded_s": world.fast_forwarded_s,
@@ -85,6 +84,15 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "contents": {n: c for n, c in world.state.contents.items() if c},
         "spilled": dict(world.state.spilled),
     }
+
+
+def _step(s) -> dict[str, Any]:
+    out: dict[str, Any] = {"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
+                           "reason": s.reason, "attempts": s.attempts}
+    if s.grasps:
+        out["grasps"] = [{"arm": arm, "frame": frame, "candidate": index, "turn_deg": turn, "margin": float(mu)}
+                         for arm, frame, index, turn, mu in s.grasps]
+    return out
 
 
 def format_recipe_summary(report: dict[str, Any]) -> str:
@@ -96,6 +104,10 @@ def format_recipe_summary(report: dict[str, Any]) -> str:
         retry = f" (attempt {s['attempts']})" if s["attempts"] > 1 else ""
         lines.append(f"  {mark} {s['path']:>5}  {s['name']:<45} {s['duration_s']:8.1f} s{retry}"
                      + (f"\n         {s['reason']}" if s["reason"] and not s["ok"] else ""))
+        for g in s.get("grasps", ()):
+            how = "as written" if g["candidate"] == 0 else (
+                f"turned {g['turn_deg']:+.0f} degrees" if g["turn_deg"] is not None else f"candidate {g['candidate']}")
+            lines.append(f"         arm {g['arm']} takes {g['frame']} {how} (margin {g['margin']:.2f})")
     for name, a in report["arms"].items():
         pe, oe = a["position_error_m"], a["orientation_error_rad"]
         if pe["max"] is not None:

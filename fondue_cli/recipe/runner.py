@@ -11,6 +11,7 @@ recipe: the arms are held still and the result says which step failed and why.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
+from fondue_cli.recipe import grasps
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import arm_models, run_plan
@@ -47,6 +49,9 @@ class StepResult:
     reason: str | None = None
     attempts: int = 1
     run: RunResult | None = None  # for motions
+    #: candidate grasps chosen by this motion: (arm, object.frame, the candidate's index and
+    #: turn in degrees (None for an extra pose), its margin μ)
+    grasps: list[tuple[str, str, int, float | None, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -85,6 +90,9 @@ class RecipeRunner:
         self.result = RecipeResult(recipe)
         self.t0 = world.time
         self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
+        #: every scoring of candidate grasps: (step path, arm, the candidates scored)
+        self.candidates: list[tuple[str, str, list[grasps.Candidate]]] = []
+        self._chosen: list[tuple[str, grasps.Candidate]] = []
 
     # ------------------------------------------------------------------ the world's state
 
@@ -130,11 +138,13 @@ class RecipeRunner:
             label = f"{step.path} {step.name}"
             if self.log is not None:
                 self.log.step_started(t0, label)
+            self._chosen = []
             try:
                 ok, reason, run = self._run(step)
             except ExpressionError as err:  # a condition with no value now (division by zero, ...)
                 ok, reason, run = False, str(err), None
-            res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run)
+            res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run,
+                             [(arm, c.frame, c.index, c.turn_deg, c.margin) for arm, c in self._chosen])
             self.result.steps.append(res)
             self._note_temperature()
             if self.log is not None:
@@ -171,20 +181,29 @@ class RecipeRunner:
 
     def _move(self, step: rc.MoveStep) -> tuple[bool, str | None, RunResult | None]:
         starts = self.arm_poses()
-        diags = Diagnostics(step.file)
-        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True)
-        if task is None:
-            return False, "; ".join(d.message for d in diags.items[:3]), None
-        task = _with_every_arm(task, starts, self.recipe.scene.bases)
         q_now = arm_joints(self.world)
-        key = self._plan_key(step, q_now)
-        try:
-            plan = self._plans.get(key)
+        frames = dict(self.world.frames)
+        choose = self._to_choose(step, starts)
+        if choose:
+            combos, why = self._score_candidates(step, choose, starts, q_now)
+            if not combos:
+                return False, why, None
+            plan = None
+            for combo in combos:
+                frames = {**self.world.frames, **{c.frame: c.pose for c in combo}}
+                plan, why = self._plan(step, starts, q_now, frames)
+                if plan is not None:
+                    break
             if plan is None:
-                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
-                plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
-        except FondueError as err:
-            return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
+                return False, why, None
+            self.world.frames.update({c.frame: c.pose for c in combo})
+            self._chosen = [(arm, c) for arm, c in zip(choose, combo)]
+            for arm, c in self._chosen:
+                self.progress("grasp", f"arm '{arm}' takes {grasps.describe(c)} (margin {c.margin:.2f})", None)
+        else:
+            plan, why = self._plan(step, starts, q_now, frames)
+            if plan is None:
+                return False, why, None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
         run = run_plan(plan, self.world, self.controller, models=self.models,
                        model_error=self.model_error, sink=sink, settle_time=0.05)
@@ -193,7 +212,71 @@ class RecipeRunner:
             return False, run.reason, run
         return True, None, run
 
-    def _plan_key(self, step: rc.MoveStep, q_now: dict[str, np.ndarray]) -> tuple:
+    def _plan(self, step: rc.MoveStep, starts: dict[str, m.Pose], q_now: dict[str, np.ndarray],
+              frames: dict[str, tuple[np.ndarray, np.ndarray]]) -> tuple[Plan | None, str | None]:
+        """The step's whole-arm plan from the arms' joints now, with ``frames`` chosen (or
+        None and why not)."""
+        diags = Diagnostics(step.file)
+        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True, frames=frames)
+        if task is None:
+            return None, "; ".join(d.message for d in diags.items[:3])
+        task = _with_every_arm(task, starts, self.recipe.scene.bases)
+        key = self._plan_key(step, q_now, frames)
+        try:
+            plan = self._plans.get(key)
+            if plan is None:
+                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
+        except FondueError as err:
+            return None, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4])
+        return plan, None
+
+    def _to_choose(self, step: rc.MoveStep, starts: dict[str, m.Pose]) -> dict[str, str]:
+        """arm -> ``object.frame`` for every arm whose goal is a frame with candidates that is
+        to be chosen now: the object is in no hand, and the arm is not already at the frame's
+        chosen pose (backing away from where it let go keeps the choice)."""
+        held = {h.name for h in self.world.held.values()}
+        out = {}
+        for arm, frame in rc.goal_frames(step.body).items():
+            if not rc.candidates_of(self.recipe, frame) or frame.split(".")[0] in held:
+                continue
+            if frame in self.world.frames and arm in starts:
+                p, _ = self.world.frame_pose(frame)
+                if np.linalg.norm(starts[arm].position - p) <= grasps.AT_FRAME_M:
+                    continue
+            out[arm] = frame
+        return out
+
+    def _score_candidates(self, step: rc.MoveStep, choose: dict[str, str], starts: dict[str, m.Pose],
+                          q_now: dict[str, np.ndarray]) -> tuple[list[tuple[grasps.Candidate, ...]], str | None]:
+        """The combinations of candidates to plan, best first (at most MAX_PLANNED), or none
+        and why (grasps.py)."""
+        per_arm = []
+        for arm, frame in choose.items():
+            poses = rc.candidates_of(self.recipe, frame)
+            scored = []
+            for index, pose in enumerate(poses):
+                frames = {**self.world.frames, frame: pose}
+                diags = Diagnostics(step.file)
+                task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True,
+                                      frames=frames)
+                scene = None
+                if task is not None:
+                    task = _with_every_arm(task, starts, self.recipe.scene.bases)
+                    scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                scored.append(grasps.score(frame, index, pose, poses[0], arm, task, diags, self.models,
+                                           q_now, scene))
+            self.candidates.append((step.path, arm, scored))
+            good = grasps.ranked(scored)
+            if not good:
+                shown = "; ".join(f"{grasps.describe(c)}: {c.reason}" for c in scored[:3])
+                return [], f"arm '{arm}' can take none of the {len(scored)} candidates of {frame} ({shown})"
+            per_arm.append(good)
+        combos = sorted(itertools.product(*per_arm), key=lambda cs: max(grasps.rank_key(c) for c in cs))
+        return combos[:grasps.MAX_PLANNED], None
+
+    def _plan_key(self, step: rc.MoveStep, q_now: dict[str, np.ndarray],
+                  frames: dict[str, tuple[np.ndarray, np.ndarray]]) -> tuple:
         """What a motion's plan depends on: the step, where the arms are (to 1e-5 rad) and
         where the objects are and what the hands hold (to 0.01 mm). A repeated step from the
         same place in the same kitchen (a stirring round) reuses its plan: its start differs
@@ -202,7 +285,8 @@ class RecipeRunner:
         objects = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5)))
                         for name, (p, q) in sorted(self.world.poses.items()))
         held = tuple(sorted((i, h.name) for i, h in self.world.held.items()))
-        return (step.path, arms, objects, held)
+        chosen = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5))) for name, (p, q) in sorted(frames.items()))
+        return (step.path, arms, objects, held, chosen)
 
     def _wait(self, until, timeout: float, name: str) -> tuple[bool, str | None, None]:
         t0 = self.world.time

@@ -90,6 +90,9 @@ class RecipeWorld(SimBackend):
                       ((o.name, o) for o in objs)}
         self.movable = {n for n, o in scene.objects.items() if o.mass > 0}
         self.held: dict[int, Held] = {}
+        #: frames chosen among an object's candidates (``object.frame`` -> pose in the
+        #: object frame): a grasp checks the hand against the chosen one
+        self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.state = WorldState()
         for n, o in scene.objects.items():
             self.state.contents[n] = {k: float(e.evaluate(env)) for k, e in o.contents.items()}
@@ -265,7 +268,7 @@ class RecipeWorld(SimBackend):
         R = quat.to_matrix(q)
         if not frame:
             return p.copy(), R
-        fp, fq = self.scene.objects[name].frames[frame]
+        fp, fq = self.frames.get(target, self.scene.objects[name].frames[frame])
         return p + R @ fp, R @ quat.to_matrix(fq)
 
     def _move_fingers(self, arm: int, target: float, force: float) -> None:

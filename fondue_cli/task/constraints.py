@@ -29,13 +29,13 @@ WINDOW_KEYS = ("during", "during_s")
 CONSTRAINT_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # constraint type: (required keys, optional keys) besides type/arm/arms/name
     "via": ((), TIME_KEYS + ("position", "velocity", "axes", "sense", "relative_to")),
-    "approach": (("axis", "distance"), TIME_KEYS + ("straight",)),
+    "approach": (("axis", "distance"), TIME_KEYS + ("straight", "relative_to")),
     "halfspace": (("normal", "offset"), WINDOW_KEYS),
     "box": ((), WINDOW_KEYS + ("position_min", "position_max", "speed_max")),
     "meet": ((), TIME_KEYS + ("offset", "velocity")),
     "keep_out": ((), WINDOW_KEYS + ("center", "radius", "relative_to", "around", "clearance", "point")),
     "separation": (("distance",), WINDOW_KEYS),
-    "orientation_via": (("orientation",), TIME_KEYS),
+    "orientation_via": (("orientation",), TIME_KEYS + ("relative_to",)),
     "linear": (("terms", "sense", "rhs"), ()),
 }
 TWO_ARM_TYPES = ("meet", "separation")
@@ -228,8 +228,12 @@ class ConstraintReader:
         if axis is not None and np.linalg.norm(axis) < 1e-9:
             r.error(f"{what}.axis has zero length", cm.get("axis"), "give the direction the arm arrives from")
             axis = None
-        if t is None or distance is None or straight is None or arm is None or axis is None or self.K is None:
+        rel = relative_object(self.r, cm, what, self.objects)
+        if (t is None or distance is None or straight is None or arm is None or axis is None or self.K is None
+                or rel is False):
             return None
+        if rel is not None:  # the axis in that object's (or frame's) axes
+            axis = quat.to_matrix(rel.orientation) @ axis
         k, tk = t
         if k == self.K - 1 and distance > 0:
             r.error(f"{what} binds at the last knot, where the arm must already be at its goal",
@@ -425,8 +429,11 @@ class ConstraintReader:
     def _c_orientation_via(self, cm: YMap, what, arm, base, arms, system):
         t = self._time(cm, what)
         q = read_orientation(self.r, cm.get("orientation"), f"{what}.orientation")
-        if t is None or q is None or arm is None:
+        rel = relative_object(self.r, cm, what, self.objects)
+        if t is None or q is None or arm is None or rel is False:
             return None
+        if rel is not None:  # q_world = q_rel ⊗ q, as a goal's orientation relative to it
+            q = quat.multiply(rel.orientation, q)
         k, tk = t
         return m.OrientationVia(**base, arm=arm, k=k, t=tk, orientation=q)
 

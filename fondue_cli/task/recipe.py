@@ -402,22 +402,68 @@ def arm_pose_after(task: m.Task, name: str) -> m.Pose:
 
 
 def motion_task(recipe: Recipe, step: MoveStep, starts: Mapping[str, m.Pose | None],
-                poses: dict | None, diags: Diagnostics, check_reach: bool = True) -> m.Task | None:
-    """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``."""
-    ctx = StepContext(world_objects(recipe.scene, poses), recipe.scene.bases, starts,
+                poses: dict | None, diags: Diagnostics, check_reach: bool = True,
+                frames: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> m.Task | None:
+    """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``
+    (``frames``: chosen candidates of frames, ``object.frame`` -> pose in the object frame)."""
+    ctx = StepContext(world_objects(recipe.scene, poses, frames), recipe.scene.bases, starts,
                       recipe.defaults, f"{recipe.name}: {step.name}")
     return build_motion(step.body, step.file, step.text, ctx, diags, check_reach)
 
 
+def goal_frames(body) -> dict[str, str]:
+    """arm -> ``object.frame`` of every arm whose goal is written ``relative_to`` a frame
+    (the step's YAML ``body``)."""
+    out: dict[str, str] = {}
+    arms = body.get("arms") if isinstance(body, YMap) else None
+    if not isinstance(arms, YMap):
+        return out
+    for arm in arms.keys():
+        node = arms.get(arm)
+        goal = node.get("goal") if isinstance(node, YMap) else None
+        rel = goal.get("relative_to") if isinstance(goal, YMap) else None
+        name = rel.value if isinstance(rel, YScalar) else None
+        if isinstance(name, str) and "." in name:
+            out[str(arm)] = name
+    return out
+
+
+def candidates_of(recipe: Recipe, frame: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The candidate poses of ``object.frame`` (empty when it offers none)."""
+    obj, _, fname = frame.partition(".")
+    spec = recipe.scene.objects.get(obj)
+    return spec.candidates.get(fname, ()) if spec is not None else ()
+
+
 def validate_motions(recipe: Recipe, diags: Diagnostics, check_reach: bool = True) -> list[tuple[str, m.Task]]:
-    """Check every motion where the arms will be after the steps before it (objects as placed)."""
+    """Check every motion where the arms will be after the steps before it (objects as placed).
+    A goal at a frame with candidates takes the first candidate whose motion passes (the run
+    scores them all where the arm is, recipe/grasps.py); the choice holds for the steps after."""
     starts: dict[str, m.Pose | None] = {a: None for a in recipe.scene.bases}
     out: list[tuple[str, m.Task]] = []
+    frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def candidate_task(step: MoveStep) -> m.Task | None:
+        open_ = [f for f in goal_frames(step.body).values() if candidates_of(recipe, f) and f not in frames]
+        first = Diagnostics(diags.file)
+        task = motion_task(recipe, step, dict(starts), None, first, check_reach, frames)
+        if task is not None or not open_:
+            diags.extend(first.items)
+            return task
+        for frame in open_:
+            for pose in candidates_of(recipe, frame)[1:]:
+                trial = Diagnostics(diags.file)
+                task = motion_task(recipe, step, dict(starts), None, trial, check_reach, {**frames, frame: pose})
+                if task is not None:
+                    frames[frame] = pose
+                    return task
+        diags.extend(first.items)  # no candidate passes: the frame as written says why
+        return None
 
     def walk(steps) -> None:
         for step in steps:
             if isinstance(step, MoveStep):
-                task = motion_task(recipe, step, dict(starts), None, diags, check_reach)
+                task = candidate_task(step)
                 if task is not None:
                     out.append((step.path, task))
                     for name in task.arms:

@@ -25,6 +25,7 @@ Poses may be written ``relative_to`` an object or one of its frames (``wine_bott
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,6 +56,9 @@ class ObjectSpec:
     contents: dict[str, ex.Expression]  # e.g. wine_ml -> 70 * persons
     mark: Mark | None = None
     parts: tuple = ()  # extra shapes (shape, position (3,), [w,x,y,z]) in the object frame
+    #: frame name -> its candidate poses (position, [w,x,y,z]) in the object frame, the frame
+    #: as written first (``candidates:`` of a frame; frames without them are not listed)
+    candidates: dict[str, tuple[tuple[np.ndarray, np.ndarray], ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -93,15 +97,18 @@ class Scene:
         return out
 
 
-def world_objects(scene: Scene, poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+def world_objects(scene: Scene, poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                  frames: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None
                   ) -> dict[str, m.SceneObject]:
-    """Objects and their frames (``name.frame``) where they are: the scene's poses, or ``poses``."""
+    """Objects and their frames (``name.frame``) where they are: the scene's poses, or ``poses``;
+    ``frames`` replaces frames (``name.frame`` -> pose in the object frame: a chosen candidate)."""
     out: dict[str, m.SceneObject] = {}
     for obj in scene.objects.values():
         p, q = (poses or {}).get(obj.name, (obj.position, obj.orientation))
         out[obj.name] = m.SceneObject(obj.name, np.asarray(p, float), np.asarray(q, float), obj.shape, obj.mark)
         R = quat.to_matrix(q)
         for fname, (fp, fq) in obj.frames.items():
+            fp, fq = (frames or {}).get(f"{obj.name}.{fname}", (fp, fq))
             out[f"{obj.name}.{fname}"] = m.SceneObject(
                 f"{obj.name}.{fname}", p + R @ fp, quat.multiply(q, fq), None, obj.mark)
     return out
@@ -209,12 +216,13 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
         shape = read_shape(r, item.get("shape"), name) if "shape" in item else None
         mass = r.number(item.get("mass"), f"{what}.mass", nonnegative=True, unit="kg") if "mass" in item else 0.0
         frames: dict = {}
+        candidates: dict = {}
         if "frames" in item:
             fnode = item.get("frames")
             fm = r.mapping(fnode, f"{what}.frames", optional=fnode.keys() if isinstance(fnode, YMap) else ())
             for fname, fval in (fm.entries.items() if fm is not None else ()):
                 fw = f"{what}.frames.{fname}"
-                f = r.mapping(fval, fw, required=("position",), optional=("orientation",))
+                f = r.mapping(fval, fw, required=("position",), optional=("orientation", "candidates"))
                 if f is None:
                     continue
                 fp = r.vector(f.get("position"), f"{fw}.position", unit="m")
@@ -222,6 +230,10 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                     if "orientation" in f else np.array([1.0, 0, 0, 0])
                 if fp is not None and fq is not None:
                     frames[fname] = (fp, fq)
+                    if "candidates" in f:
+                        cands = _candidates(r, f.get("candidates"), f"{fw}.candidates", fp, fq)
+                        if cands is not None:
+                            candidates[fname] = cands
         contents: dict = {}
         if "contents" in item:
             cm = r.mapping(item.get("contents"), f"{what}.contents", optional=CONTENTS)
@@ -246,8 +258,74 @@ def _objects(r: Reader, node: YNode | None) -> dict[str, ObjectSpec]:
                 if ps is not None and pp is not None and pq is not None:
                     parts.append((ps, pp, pq))
         if p is not None and q is not None and mass is not None and ("shape" not in item or shape):
-            out[name] = ObjectSpec(name, p, q, shape, mass, frames, contents, item.mark, tuple(parts))
+            out[name] = ObjectSpec(name, p, q, shape, mass, frames, contents, item.mark, tuple(parts),
+                                   candidates)
     return out
+
+
+#: The most candidates a frame may offer (each is scored when a motion reaches for it).
+MAX_CANDIDATES = 36
+
+
+def turned_frame(fp: np.ndarray, fq: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """A frame ``(fp, fq)`` of an object turned by ``angle`` (rad) about the object's z axis
+    (through its origin): ``p' = R_z(θ) p``, ``q' = q_z(θ) ⊗ q``. For an object symmetric about
+    that axis (a cylinder) every turn grasps it the same way, seen from the object."""
+    qz = quat.from_axis_angle(np.array([0.0, 0.0, 1.0]), angle)
+    return quat.to_matrix(qz) @ np.asarray(fp, float), quat.multiply(qz, fq)
+
+
+def _candidates(r: Reader, node: YNode | None, what: str, fp: np.ndarray, fq: np.ndarray
+                ) -> tuple[tuple[np.ndarray, np.ndarray], ...] | None:
+    """A frame's candidate poses: the frame as written, then the frame turned about the
+    object's z axis every ``every_deg`` degrees up to ``within_deg`` on either side (nearest
+    turns first, + before -), then the ``extra`` poses as listed."""
+    cm = r.mapping(node, what, optional=("every_deg", "within_deg", "extra"))
+    if cm is None:
+        return None
+    out: list[tuple[np.ndarray, np.ndarray]] = [(np.asarray(fp, float), np.asarray(fq, float))]
+    if "every_deg" in cm:
+        step = r.number(cm.get("every_deg"), f"{what}.every_deg", positive=True, unit="degrees")
+        within = r.number(cm.get("within_deg"), f"{what}.within_deg", nonnegative=True, unit="degrees") \
+            if "within_deg" in cm else 180.0
+        if step is None or within is None:
+            return None
+        if within > 180.0:
+            r.error(f"{what}.within_deg is {within:g}, more than a half turn", cm.get("within_deg"),
+                    "give at most 180 (every turn of a full circle)")
+            return None
+        n = int(np.floor(within / step + 1e-9))
+        for k in range(1, n + 1):
+            for sign in (1.0, -1.0):
+                angle = sign * k * step
+                if sign < 0 and abs(k * step - 180.0) < 1e-9:
+                    continue  # +180 and -180 are one turn
+                out.append(turned_frame(fp, fq, np.radians(angle)))
+    elif "within_deg" in cm:
+        r.error(f"{what}.within_deg needs `every_deg`", cm.get("within_deg"), "e.g. {every_deg: 30, within_deg: 90}")
+        return None
+    if "extra" in cm:
+        seq = r.sequence(cm.get("extra"), f"{what}.extra")
+        for i, item in enumerate(seq or []):
+            ew = f"{what}.extra[{i}]"
+            em = r.mapping(item, ew, required=("position",), optional=("orientation",))
+            if em is None:
+                return None
+            ep = r.vector(em.get("position"), f"{ew}.position", unit="m")
+            eq = read_orientation(r, em.get("orientation"), f"{ew}.orientation") \
+                if "orientation" in em else np.array([1.0, 0, 0, 0])
+            if ep is None or eq is None:
+                return None
+            out.append((ep, eq))
+    if len(out) == 1:
+        r.error(f"{what} offers no other pose than the frame itself", node,
+                "give `every_deg` (turns about the object's z axis) and/or `extra` poses")
+        return None
+    if len(out) > MAX_CANDIDATES:
+        r.error(f"{what} offers {len(out)} poses, more than {MAX_CANDIDATES}", node,
+                "turn in larger steps (a larger `every_deg`) or over a smaller `within_deg`")
+        return None
+    return tuple(out)
 
 
 def _sensors(r: Reader, node: YNode | None, objects: dict[str, ObjectSpec]) -> dict[str, SensorSpec]:

@@ -30,7 +30,10 @@ objects:
     shape: {cylinder: {radius: 0.03, height: 0.18}}
     mass: 0.35
     frames:
-      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, -40]}}   # from the side, fingers across
+      grasp:                                  # from the side, fingers across; the bottle is round:
+        position: [0.0, 0.0, 0.02]            # any turn about its axis grasps it alike, and the
+        orientation: {rpy_deg: [0, 90, -40]}  # recipe takes the one with the largest margin
+        candidates: {every_deg: 30}
       mouth: {position: [0.0, 0.0, 0.09]}
     contents: {wine_ml: 70 * persons}
   cheese_pack:                                # 400 g: 200 g per person
