@@ -183,3 +183,30 @@ def test_the_planned_clearance_holds_at_every_sample_by_the_collision_model(name
     margins, _ = scene.sample_distances({a: jt.q for a, jt in plan.joints.items()})
     assert margins.min() >= -1e-6  # every pair at its clearance (own links: not overlapping)
     assert plan.collision.between_samples < 2e-3
+
+
+# A box standing in the reach's straight path from home (tests/test_run_cli.py's old stopped
+# run): the hand's path moved around it leaves the arm's reach
+BLOCKED_REACH = """fondue: 1
+name: blocked-reach
+duration: 2.0
+planner: {knot_dt: 0.01}
+objects:
+  wall: {position: [0.45, 0.12, 0.35], shape: {box: {size: [0.05, 0.3, 0.3]}}}
+arms:
+  right:
+    start: home
+    goal: {position: [0.55, 0.20, 0.25]}
+"""
+
+
+def test_a_path_moved_around_a_box_out_of_reach_names_the_box_and_the_body():
+    with pytest.raises(FondueError) as err:
+        plan_task(load_task_text(BLOCKED_REACH, "blocked.yaml"))
+    assert err.value.exit_code == 3
+    first = str(err.value.diagnostics[0])
+    assert "out of the arm's reach" in first
+    assert "object 'wall'" in first and "arm 'right' panda_" in first  # the two bodies, and when
+    assert " s" in first.split("object 'wall'")[1]
+    second = str(err.value.diagnostics[1])
+    assert "nearest target in time" in second and "blocked.yaml:" in second
