@@ -2,6 +2,8 @@
 
     python benchmarks/plan.py            # about a minute on 2 cores (the condensed form is slow)
     python benchmarks/plan.py --quick    # skips the condensed form at 10 ms
+    python benchmarks/plan.py --quick --recipe [REV]   # and the FondueBot recipe against REV
+                                                       # (~10 min: each rollout takes 2-3)
 
 One run prints one table. The task is benchmarks/bimanual.yaml: two arms, 5 s, a meet, a
 halfspace (at every 1 ms sample) and a via, planned at knot_dt = 50, 20, 10 ms in both QP
@@ -11,11 +13,17 @@ every example task, process start to exit (median of 3).
 
 Targets (issue 2): sparse >= 50x faster than condensed at 10 ms; the full-resolution
 bimanual plan < 1 s; `fondue plan` of any example < 2 s. The thesis (3.1): a QP with more
-than a thousand time steps "could literally take an eternity".
+than a thousand time steps "could literally take an eternity". Whole-arm planning (issue 12):
+the collision check of the 5 s two-arm plan at every 1 ms sample < 0.3 s; `fondue plan` of
+every example < 2 s with it; with `--recipe`, the FondueBot recipe's wall time (`fondue run
+tasks/fondue.yaml`, each version its own recipe, run alternately in this process's machine
+state) at most 20 % longer than before whole-arm planning (REV, default BASELINE: the last
+commit of main before it was merged).
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
@@ -52,6 +60,45 @@ def cli_seconds(task: Path, repeat: int = 3) -> float:
                        stdout=subprocess.DEVNULL, cwd=ROOT)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+#: main before whole-arm planning was merged (7fc894d^1): point-only plans, the recipe's
+#: hand-placed keep-outs
+BASELINE = "aa519e8"
+
+
+def recipe_wall(rev: str, runs: int = 1) -> None:
+    """`fondue run tasks/fondue.yaml` of this checkout and of ``rev`` (a git worktree of it in
+    a temporary folder), alternately ``runs`` times each: the recipe's own wall time from its
+    report (process start excluded) and the simulated time."""
+    import json
+    import shutil
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="fondue-bench-"))
+    old = tmp / "baseline"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old), rev], check=True)
+    walls: dict[str, list[float]] = {"now": [], rev: []}
+    sims: dict[str, float] = {}
+    try:
+        for _ in range(runs):
+            for name, tree in (("now", ROOT), (rev, old)):
+                report = tmp / f"{name}.json"
+                env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
+                subprocess.run([sys.executable, "-m", "fondue_cli", "run", "tasks/fondue.yaml", "--report",
+                                str(report)], check=True, cwd=tree, env=env, stdout=subprocess.DEVNULL)
+                rep = json.loads(report.read_text())
+                assert rep["ok"], f"{name}: {rep['reason']}"
+                walls[name].append(rep["wall_s"])
+                sims[name] = rep["duration_s"]
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+        shutil.rmtree(tmp, ignore_errors=True)
+    now, before = statistics.median(walls["now"]), statistics.median(walls[rev])
+    label = f"FondueBot recipe, before {rev} {before:.1f} s ({sims[rev]:.1f} s simulated)"
+    print(f"{label:<60} {'':>8} {now:>9.1f}s ({sims['now']:.1f} s simulated)")
+    print(f"{'FondueBot recipe wall time against before whole-arm planning':<60} {'<= +20 %':>8} "
+          f"{(now / before - 1) * 100:>+9.1f}%")
 
 
 def whole_arm() -> None:
@@ -128,6 +175,10 @@ def main() -> None:
         worst = max(worst, s)
         print(f"{'fondue plan ' + task.name + ' (process start to exit)':<60} {'< 2 s':>8} {s:>9.3f}s")
     print(f"{'fondue plan, slowest example':<60} {'< 2 s':>8} {worst:>9.3f}s")
+    if "--recipe" in sys.argv:
+        i = sys.argv.index("--recipe")
+        rev = sys.argv[i + 1] if i + 1 < len(sys.argv) and not sys.argv[i + 1].startswith("-") else BASELINE
+        recipe_wall(rev)
 
 
 if __name__ == "__main__":
