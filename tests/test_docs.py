@@ -137,7 +137,7 @@ def _report_additions() -> set[str]:
 
 def test_every_key_of_the_run_report_is_described():
     builders = _functions("build_report", "arm_figures", "build_recipe_report", "_arm_figures",
-                          "robots_figures", "realtime_figures")
+                          "robots_figures", "realtime_figures", "step_entry")
     keys = set().union(*(_output_keys(f) for f in builders.values())) | _report_additions()
     keys |= {"median", "p95", "p99", "max", "final"}  # the statistics (run/report.py's _stats)
     assert {"stop_kind", "steps", "attempts", "tracked_motion_s", "spilled", "robots", "realtime",

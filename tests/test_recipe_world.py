@@ -136,6 +136,7 @@ def test_a_long_wait_is_fast_forwarded(world):
 
 
 def test_a_snapshot_restores_the_world(world):
+    world.frames["wine_bottle.grasp"] = world.scene.objects["wine_bottle"].candidates["grasp"][1]  # a chosen turn
     p, R = world.frame_pose("wine_bottle.grasp")
     put_tool(world, "right", p, R)
     assert world.gripper(1, "grasp", target="wine_bottle.grasp") is None
@@ -148,5 +149,7 @@ def test_a_snapshot_restores_the_world(world):
         assert 1 in fresh.held and fresh.held[1].name == "wine_bottle"
         assert fresh.quantities()["pot_temperature"] == pytest.approx(world.quantities()["pot_temperature"], abs=0.5)
         np.testing.assert_allclose(fresh.tool_pose(1)[0], world.tool_pose(1)[0], atol=1e-6)
+        np.testing.assert_allclose(fresh.frame_pose("wine_bottle.grasp")[1], world.frame_pose("wine_bottle.grasp")[1],
+                                   atol=1e-12)  # the grasp chosen among the candidates
     finally:
         fresh.close()

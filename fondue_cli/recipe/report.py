@@ -75,7 +75,7 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "control_step_us": stats(st, ("median", "p99", "max")),
         "arms": _arm_figures(result),
         "log": log,
-        "steps": [_step(s) for s in result.steps],
+        "steps": [step_entry(s) for s in result.steps],
         "tracked_motion_s": tracked,
         "physics_s": world.physics_steps * world.dt,
         "fast_forwarded_s": world.fast_forwarded_s,
@@ -86,13 +86,13 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
     }
 
 
-def _step(s) -> dict[str, Any]:
-    out: dict[str, Any] = {"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
-                           "reason": s.reason, "attempts": s.attempts}
-    if s.grasps:
-        out["grasps"] = [{"arm": arm, "frame": frame, "candidate": index, "turn_deg": turn, "margin": float(mu)}
-                         for arm, frame, index, turn, mu in s.grasps]
-    return out
+def step_entry(s) -> dict[str, Any]:
+    """One entry of the report's ``steps`` (docs/run-report.md); ``grasps`` only for a motion
+    that chose among a frame's candidates."""
+    grasps = [{"arm": arm, "frame": frame, "candidate": index, "turn_deg": turn, "margin": float(mu)}
+              for arm, frame, index, turn, mu in s.grasps]
+    return {"name": s.name, "path": s.path, "kind": s.kind, "ok": s.ok, "duration_s": s.duration_s,
+            "reason": s.reason, "attempts": s.attempts, **({"grasps": grasps} if grasps else {})}
 
 
 def format_recipe_summary(report: dict[str, Any]) -> str:

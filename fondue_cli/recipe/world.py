@@ -421,6 +421,7 @@ def snapshot(world: RecipeWorld) -> dict:
                  for h in world.held.values()},
         "contents": world.state.contents,
         "spilled": world.state.spilled,
+        "frames": {n: {"position": p.tolist(), "orientation": q.tolist()} for n, (p, q) in world.frames.items()},
         "pots": {n: {"temperature": p.temperature, "contents": {k: [c.mass, c.c] for k, c in p.contents.items()}}
                  for n, p in world.state.pots.items()},
     }
@@ -444,6 +445,8 @@ def restore(world: RecipeWorld, snap: dict) -> None:
         world._set_collisions(i, h["object"], False)
     world.state.contents = {k: dict(v) for k, v in snap["contents"].items()}
     world.state.spilled = dict(snap["spilled"])
+    world.frames = {n: (np.array(f["position"], float), np.array(f["orientation"], float))
+                    for n, f in snap.get("frames", {}).items()}  # chosen candidates (a state written before: none)
     for n, pd in snap["pots"].items():
         pot = world.state.pots[n]
         pot.temperature = pd["temperature"]
