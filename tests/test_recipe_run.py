@@ -77,6 +77,23 @@ def test_no_collision_and_no_command_beyond_the_limits(fondue):
         assert a["position_error_m"]["max"] < 0.01, arm
 
 
+def test_the_simulator_never_comes_closer_than_planned(fondue):
+    """Every motion: PyBullet's closest distance (meshes, every 10 ms; an arm's bodies against
+    the other arm, the objects and the table, leaving out what its hand holds or reaches for)
+    never below the planned clearance minus the bound between samples (and 1 mm of tracking)."""
+    result, _, _, _ = fondue
+    checked = 0
+    for s in result.steps:
+        if s.run is None or s.run.plan.collision is None or s.run.clearance_seen is None:
+            continue
+        c = s.run.plan.collision
+        planned = min((v[0] for v in c.per_arm.values()), default=np.inf)
+        seen, a, b, t = s.run.clearance_seen
+        assert seen >= min(planned, 0.02) - c.between_samples - 1e-3, (s.path, s.name, seen, a, b, t, planned)
+        checked += 1
+    assert checked >= 10  # most motions come within the watch's 10 cm of something
+
+
 def test_the_report_follows_the_run_report_spec(fondue):
     _, report, _, _ = fondue
     for key in ("fondue", "task", "backend", "controller", "model_error", "ok", "stopped", "reason",

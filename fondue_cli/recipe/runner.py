@@ -26,7 +26,7 @@ from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe import grasps
-from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
+from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance, reached_objects
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import arm_models, run_plan
 from fondue_cli.run.outcome import RunResult
@@ -204,6 +204,8 @@ class RecipeRunner:
             plan, why = self._plan(step, starts, q_now, frames)
             if plan is None:
                 return False, why, None
+        self.world.reaching = {(self.world.arm_names.index(arm), obj) for arm, obj in
+                               reached_objects(plan.task, step.body) if arm in self.world.arm_names}
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
         run = run_plan(plan, self.world, self.controller, models=self.models,
                        model_error=self.model_error, sink=sink, settle_time=0.05)

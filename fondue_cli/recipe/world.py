@@ -93,6 +93,9 @@ class RecipeWorld(SimBackend):
         #: frames chosen among an object's candidates (``object.frame`` -> pose in the
         #: object frame): a grasp checks the hand against the chosen one
         self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        #: (arm index, object) whose contact with that arm's hand and fingers the motion now
+        #: running may make (it reaches for the object): the clearance watch leaves it out
+        self.reaching: set[tuple[int, str]] = set()
         self.state = WorldState()
         for n, o in scene.objects.items():
             self.state.contents[n] = {k: float(e.evaluate(env)) for k, e in o.contents.items()}
@@ -291,6 +294,18 @@ class RecipeWorld(SimBackend):
             self.physics_steps += 1
             self._time_offset += self.dt
             self._after_step(self.dt)
+
+    def _ignored(self, arm: int, other: int, link: int) -> bool:
+        """The clearance watch leaves out, beside the base on the table, an object in this
+        arm's hand (it touches it everywhere) and the hand and fingers (links from the flange
+        on, 7+) with an object the motion reaches for."""
+        if super()._ignored(arm, other, link):
+            return True
+        name = self.objects.get(other)
+        if name is None:
+            return False
+        held = self.held.get(arm)
+        return (held is not None and held.name == name) or (link >= 7 and (arm, name) in self.reaching)
 
     def _set_collisions(self, arm: int, obj: str, enable: bool) -> None:
         body = self.bodies.get(obj)
