@@ -148,7 +148,8 @@ _CONSTRAINT_VALUES: dict[str, dict[str, Schema]] = {
                      "description": "the world axes constrained (default all three)"},
             "sense": _choice(c.SENSES, "eq (default), le or ge"), "relative_to": _word("an object")},
     "approach": {**_TIME_VALUES, "axis": _vector(3, "the direction the arm arrives along"),
-                 "distance": _LENGTH, "straight": {"type": "boolean"}},
+                 "distance": _LENGTH, "straight": {"type": "boolean"},
+                 "relative_to": _word("an object or OBJECT.FRAME: the axis in its axes")},
     "halfspace": {**_WINDOW_VALUES, "normal": _vector(3, "points into the allowed side"),
                   "offset": _number("m: n·p >= offset")},
     "box": {**_WINDOW_VALUES, "position_min": _NULLABLE_VECTOR, "position_max": _NULLABLE_VECTOR,
@@ -161,7 +162,8 @@ _CONSTRAINT_VALUES: dict[str, dict[str, Schema]] = {
                  "point": {"oneOf": [_choice(panda.HAND_POINTS), _vector(3, "m in the tool frame")],
                            "description": "the point of the hand kept out (default: the tool)"}},
     "separation": {**_WINDOW_VALUES, "arms": _TWO_ARMS, "distance": _number("m", positive=True)},
-    "orientation_via": {**_TIME_VALUES, "orientation": _ref("orientation")},
+    "orientation_via": {**_TIME_VALUES, "orientation": _ref("orientation"),
+                        "relative_to": _word("an object or OBJECT.FRAME: the orientation in its frame")},
     "linear": {"terms": {"type": "array", "items": _ref("linear_term"), "minItems": 1},
                "sense": _choice(c.SENSES),
                "rhs": {"oneOf": [{"type": "number"}, {"type": "array", "items": {"type": "number"}, "minItems": 1}]}},
@@ -258,8 +260,14 @@ def _definitions() -> dict[str, Schema]:
     scene_object = {
         "position": _vector(3, "m, the centre of the shape"), "orientation": _ref("orientation"),
         "shape": _ref("shape"), "mass": _number("kg (0: fixed in place)", minimum=0),
-        "frames": _named(_mapping(sc.FRAME_KEYS, {"position": _vector(3, "m in the object's frame"),
-                                                   "orientation": _ref("orientation")}), "named frames"),
+        "frames": _named(_mapping(sc.FRAME_KEYS, {
+            "position": _vector(3, "m in the object's frame"), "orientation": _ref("orientation"),
+            "candidates": _mapping(sc.CANDIDATE_KEYS, {
+                "every_deg": _number("degrees between turns about the object's z axis", positive=True),
+                "within_deg": _number("degrees on either side (default 180)", minimum=0, maximum=180),
+                "extra": {"type": "array", "items": _mapping(sc.EXTRA_POSE_KEYS, {
+                    "position": _vector(3, "m in the object's frame"), "orientation": _ref("orientation")})}},
+                "other poses a gripper may take the object at (docs/recipe-format.md)")}), "named frames"),
         "contents": _mapping(sc.CONTENTS_KEYS, {k: _EXPRESSION for k in sc.CONTENTS}),
         "parts": {"type": "array", "items": _mapping(sc.PART_KEYS, {
             "shape": _ref("shape"), "position": _vector(3, "m in the object's frame"),
