@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import click
@@ -18,6 +17,7 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
                from_step: int, resume: str | None, thermometer: str = "model") -> None:
     """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
     # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
+    from fondue_cli.commands.progress import RecipeProgress
     from fondue_cli.recipe.log import RecipeLog
     from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
     from fondue_cli.recipe.runner import RecipeRunner, _placeholder_task
@@ -31,29 +31,6 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
                           exit_code=2)
     if log_file and not log_file.endswith(".mcap"):
         raise FondueError(f"--log {log_file}: a recipe's log is an MCAP file: name it *.mcap", exit_code=2)
-    tty = sys.stdout.isatty()
-    last_bar = [-1]
-
-    def progress(kind: str, message: str, fraction: float | None) -> None:
-        if kind == "wait":
-            pct = int(100 * (fraction or 0.0))
-            temp = world.quantities().get("pot_temperature")
-            line = f"    waiting: {message} [{'#' * (pct // 5):<20}] {pct:3d} %" + \
-                (f", pot {temp:.1f} °C" if temp is not None else "")
-            if tty:
-                click.echo("\r" + line, nl=False)
-            elif pct // 25 != last_bar[0]:
-                last_bar[0] = pct // 25
-                click.echo(line)
-            return
-        if tty and last_bar[0] != -2:
-            click.echo("")
-        last_bar[0] = -1
-        if kind == "start":
-            click.echo(f"[{world.time:8.1f} s] {message}")
-        elif kind == "fail":
-            click.echo(f"             failed: {message}")
-
     with RecipeWorld(recipe.scene, recipe.env(), dt=0.001, gui=gui, model_error=model_error, seed=seed) as world:
         world.use_thermometers(thermometer)
         if resume:
@@ -67,8 +44,9 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             task = dataclasses.replace(task, objects=world_objects(recipe.scene), text=recipe.text, file=recipe.file)
             log = RecipeLog(log_file, recipe, task, info={"backend": "sim", "controller": controller,
                                                           "model_error": model_error, "recipe": recipe.name})
-        runner = RecipeRunner(recipe, world, controller, model_error, seed, progress=progress, log=log)
-        result = runner.run(from_step)
+        with RecipeProgress() as progress:
+            runner = RecipeRunner(recipe, world, controller, model_error, seed, progress=progress, log=log)
+            result = runner.run(from_step)
         ctrl = controller or "osc"
         report = build_recipe_report(result, world, ctrl, "sim", model_error, log_file)
         if log is not None:

@@ -19,20 +19,17 @@ from fondue_cli.task.model import CONTROLLERS
 @click.option("--report", "report_file", type=click.Path(dir_okay=False), help="Write the sweep report (JSON).")
 def sweep(recipe_file: str, n: int, seed: int, controller: str | None, report_file: str | None) -> None:
     """Run RECIPE, unedited, on N seeded perturbations of its scene: objects moved on the
-    table, a bigger pot, a taller bottle. Prints each outcome and the success rate."""
+    table, a bigger pot, a taller bottle. Prints each outcome and the success rate; on a
+    terminal a bar with the runs done, the successes so far and the time left."""
     # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
+    from fondue_cli.commands.progress import SweepProgress
     from fondue_cli.recipe.sweep import sweep as run_sweep
     from fondue_cli.task.recipe import load_recipe
 
     recipe = load_recipe(recipe_file)
-
-    def progress(i: int, run: dict) -> None:
-        status = "ok  " if run["ok"] else "FAIL"
-        click.echo(f"{status} seed {run['seed']}: {run['perturbation']}")
-        if not run["ok"]:
-            click.echo(f"       {run['reason']}")
-
-    report = run_sweep(recipe, n, seed, controller, progress)
+    with SweepProgress(n) as shown:
+        report = run_sweep(recipe, n, seed, controller, lambda i, run: shown.run_finished(run),
+                           started=shown.run_started, steps=shown.step)
     click.echo(f"success rate {report['success_rate'] * 100:.0f} % ({report['succeeded']} of {n})")
     for reason, count in report["failures"].items():
         click.echo(f"  {count} failed at {reason}")

@@ -25,6 +25,7 @@ from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
+from fondue_cli.recipe.progress import Gauge, Progress
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.loop import arm_models, run_plan
 from fondue_cli.run.outcome import RunResult
@@ -65,26 +66,30 @@ class RecipeResult:
 class RecipeRunner:
     """Runs a recipe on a :class:`RecipeWorld`.
 
-    ``progress(kind, message, fraction)`` is called for people (step started / finished,
-    wait progress); ``log`` (a :class:`~fondue_cli.recipe.log.RecipeLog`) records it all.
+    ``progress(event)`` is called for people with a :class:`~fondue_cli.recipe.progress.Progress`
+    (a top-level step started / finished, a wait's or a repeat's progress towards its
+    condition, a failure), between control phases, never inside a control cycle; ``log`` (a
+    :class:`~fondue_cli.recipe.log.RecipeLog`) records it all.
     """
 
     def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
                  model_error: float = 0.0, seed: int = 0,
-                 progress: Callable[[str, str, float | None], None] | None = None,
+                 progress: Callable[[Progress], None] | None = None,
                  log=None) -> None:
         self.recipe = recipe
         self.world = world
         self.controller = controller
         self.model_error = model_error
         self.seed = seed
-        self.progress = progress or (lambda kind, message, fraction: None)
+        self.progress = progress or (lambda event: None)
         self.log = log
         self.models = {name: m_ for name, m_ in
                        arm_models(_placeholder_task(recipe), model_error, seed).items()}
         self.result = RecipeResult(recipe)
         self.t0 = world.time
         self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
+        self._index = 0  # the top-level step running (1-based), for the progress events
+        self._top: rc.Step | None = None
 
     # ------------------------------------------------------------------ the world's state
 
@@ -113,7 +118,8 @@ class RecipeRunner:
     def run(self, from_step: int = 0) -> RecipeResult:
         w0 = time.perf_counter()
         try:
-            for step in self.recipe.steps[from_step:]:
+            for i, step in enumerate(self.recipe.steps[from_step:], start=from_step + 1):
+                self._index, self._top = i, step
                 if not self._run_with_retries(step):
                     break
         finally:
@@ -121,11 +127,17 @@ class RecipeRunner:
             self.result.sim_s = self.world.time - self.t0
         return self.result
 
+    def _event(self, kind: str, step: rc.Step, **kw) -> None:
+        self.progress(Progress(kind, self._index, len(self.recipe.steps), step.path, step.name,
+                               self.world.time - self.t0, **kw))
+
     def _run_with_retries(self, step: rc.Step) -> bool:
         attempt = 0
+        top = step is self._top
         while True:
             attempt += 1
-            self.progress("start", f"{step.path} {step.name}", None)
+            if top:
+                self._event("step", step, attempt=attempt)
             t0 = self.world.time
             label = f"{step.path} {step.name}"
             if self.log is not None:
@@ -141,9 +153,10 @@ class RecipeRunner:
                 self.log.temperatures(self.result.temperatures)
                 self.log.step_finished(self.world.time, label, ok, reason)
             if ok:
-                self.progress("done", f"{step.path} {step.name} ({res.duration_s:.1f} s)", None)
+                if top:
+                    self._event("done", step, duration_s=res.duration_s, attempt=attempt)
                 return True
-            self.progress("fail", f"{step.path} {step.name}: {reason}", None)
+            self._event("fail", step, duration_s=res.duration_s, reason=reason, attempt=attempt)
             if attempt > step.retries or (run is not None and run.outcome.stop is Stop.COLLISION):
                 self.result.ok = False
                 self.result.stopped = True
@@ -158,7 +171,7 @@ class RecipeRunner:
             why = self.world.gripper(arm, step.action, step.width, step.force, step.target)
             return why is None, why, None
         if isinstance(step, rc.WaitStep):
-            return self._wait(step.until, step.timeout, step.name)
+            return self._wait(step)
         if isinstance(step, rc.CheckStep):
             env = self.env()
             if step.condition.evaluate(env):
@@ -204,8 +217,11 @@ class RecipeRunner:
         held = tuple(sorted((i, h.name) for i, h in self.world.held.items()))
         return (step.path, arms, objects, held)
 
-    def _wait(self, until, timeout: float, name: str) -> tuple[bool, str | None, None]:
+    def _wait(self, step: rc.WaitStep) -> tuple[bool, str | None, None]:
+        until, timeout = step.until, step.timeout
         t0 = self.world.time
+        gauge = Gauge(until)
+        gauge.start(self.env())
         while not until.evaluate(self.env()):
             waited = self.world.time - t0
             if waited >= timeout:
@@ -216,18 +232,25 @@ class RecipeRunner:
             dt = POUR_STEP_S if pouring else WAIT_STEP_S
             self.world.fast_forward(min(dt, timeout - waited))
             self._note_temperature()
-            self.progress("wait", name, min(1.0, (self.world.time - t0) / timeout))
+            frac, a, b = gauge.read(self.env())
+            self._event("wait", step, fraction=frac, value=a, target=b, quantity=gauge.quantity,
+                        waited_s=self.world.time - t0, timeout_s=timeout)
         return True, None, None
 
     def _repeat(self, step: rc.RepeatStep) -> tuple[bool, str | None, None]:
         t0 = self.world.time
         rounds = 0
+        gauge = Gauge(step.until)
+        gauge.start(self.env())
         while True:
             for sub in step.steps:
                 if not self._run_with_retries(sub):
                     return False, self.result.reason, None
                 self.result.stopped = False  # the repeat decides
             rounds += 1
+            frac, a, b = gauge.read(self.env()) if gauge else (None, None, None)
+            self._event("round", step, rounds=rounds, times=step.times, fraction=frac, value=a, target=b,
+                        quantity=gauge.quantity, waited_s=self.world.time - t0, timeout_s=step.timeout)
             if step.until is not None and step.until.evaluate(self.env()):
                 return True, None, None
             if step.times is not None and rounds >= step.times:

@@ -118,14 +118,21 @@ def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> 
     return dataclasses.replace(scene, objects=objects)
 
 
-def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress=None) -> dict:
-    """Run ``recipe`` on ``n`` perturbed scenes; the JSON-able sweep report."""
+def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress=None,
+          started=None, steps=None) -> dict:
+    """Run ``recipe`` on ``n`` perturbed scenes; the JSON-able sweep report.
+
+    Observers (for people): ``started(seed, description)`` before each run,
+    ``steps(event)`` the runner's :class:`~fondue_cli.recipe.progress.Progress` events,
+    ``progress(i, run)`` after each run with its entry of the report."""
     runs = []
     for i in range(n):
         scene, what = perturb(recipe.scene, seed + i)
         variant = dataclasses.replace(recipe, scene=scene)
+        if started is not None:
+            started(seed + i, what.describe())
         with RecipeWorld(scene, variant.env()) as world:
-            result = RecipeRunner(variant, world, controller).run()
+            result = RecipeRunner(variant, world, controller, progress=steps).run()
             report = build_recipe_report(result, world, controller or "osc")
         failed = next((s for s in reversed(result.steps) if not s.ok), None)
         runs.append({"seed": seed + i, "perturbation": what.describe(), "shifts_m": what.shifts,

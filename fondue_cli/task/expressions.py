@@ -89,6 +89,20 @@ class Expression:
             where = f" (line {self.mark.line})" if self.mark is not None else ""
             raise ExpressionError(f"'{self.text}'{where} cannot be evaluated: {err}", err.column) from None
 
+    def sides(self, env: dict[str, float]) -> tuple[float, float] | None:
+        """For a single ordering ``a < b``, ``a <= b``, ``a > b`` or ``a >= b``: the values
+        (a, b) with ``env`` (how far the condition is from holding, e.g. a wait's progress
+        bar); None for any other condition (and / or / not, ==, chains) or a side without a
+        value now."""
+        tree = self.tree
+        if not (isinstance(tree, ast.Compare) and len(tree.ops) == 1
+                and isinstance(tree.ops[0], (ast.Lt, ast.LtE, ast.Gt, ast.GtE))):
+            return None
+        try:
+            return float(_eval(tree.left, env)), float(_eval(tree.comparators[0], env))
+        except (ExpressionError, KeyError):
+            return None
+
     def __str__(self) -> str:
         return self.text
 

@@ -1,0 +1,111 @@
+"""Progress of long commands (issue 14, item 4): a recipe's steps as "step i/N" with the
+kitchen and elapsed time, wait bars towards the condition (not the timeout), a repeat
+summarised by rounds, the sweep's successes and remaining time; plain lines when not on a
+terminal (no carriage returns, no escape codes)."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+
+from fondue_cli.commands.progress import RecipeProgress, SweepProgress, console
+from fondue_cli.recipe.progress import Gauge, Progress, fraction
+from fondue_cli.task import expressions as ex
+from tests.conftest import TASKS
+
+SCENE = TASKS / "scenes" / "fonduebot.yaml"
+
+
+def test_a_wait_bar_measures_the_way_from_where_the_wait_started_to_the_target():
+    g = Gauge(ex.parse("pot_temperature >= 73", "condition"))
+    g.start({"pot_temperature": 20.0})
+    assert g.quantity == "pot_temperature"
+    assert g.read({"pot_temperature": 46.5}) == (0.5, 46.5, 73.0)
+    assert g.read({"pot_temperature": 19.0})[0] == 0.0  # cooler than at the start: nothing done
+    assert g.read({"pot_temperature": 73.0})[0] == 1.0
+    falling = Gauge(ex.parse("wine_bottle.wine_ml <= 1", "condition"))
+    falling.start({"wine_bottle.wine_ml": 141.0})
+    assert falling.read({"wine_bottle.wine_ml": 71.0})[0] == pytest.approx(0.5)
+    both = Gauge(ex.parse("a >= 1 and b >= 2", "condition"))  # no single ordering: no fraction
+    both.start({"a": 0.0, "b": 0.0})
+    assert both.read({"a": 0.5, "b": 1.0}) == (None, None, None)
+    assert fraction(5.0, 5.0, 5.0) == 1.0
+
+
+def _plain():
+    buf = io.StringIO()
+    out = console(buf)
+    assert not out.is_terminal
+    return buf, out
+
+
+def test_plain_lines_summarise_a_repeat_by_rounds_and_show_the_timeout_apart():
+    buf, out = _plain()
+    clock = iter(range(0, 1000, 7))
+    p = RecipeProgress(out, wall=lambda: float(next(clock)))
+    with p:
+        p(Progress("step", 25, 32, "24", "stir", 258.0))
+        for r in range(1, 13):  # the pot from 58 to 73 °C over 15 rounds
+            p(Progress("round", 25, 32, "24", "stir", 258.0 + 4 * r, rounds=r, fraction=r / 15,
+                       value=58 + r, target=73.0, quantity="pot_temperature", waited_s=4.0 * r, timeout_s=900))
+        p(Progress("fail", 25, 32, "24.2", "move 24.2", 310.0, reason="a collision"))
+    lines = buf.getvalue().splitlines()
+    assert lines[0] == "step 25/32 stir  [kitchen 258.0 s, elapsed 0:07]"
+    rounds = [ln for ln in lines if "round" in ln]
+    assert 1 <= len(rounds) <= 5  # one per quarter of the way, not one per sub-step
+    assert rounds[-1] == ("    stir: [################----]  80 %, round 12 of ~15, pot_temperature 70 of 73, "
+                          "48 s of 900 s timeout")
+    assert lines[-1] == "    failed: 24.2 move 24.2: a collision"
+    assert "\r" not in buf.getvalue() and "\x1b" not in buf.getvalue()
+
+
+def test_the_sweep_reports_successes_and_the_remaining_time():
+    buf, out = _plain()
+    now = [0.0]
+    s = SweepProgress(3, out, wall=lambda: now[0])
+    with s:
+        s.run_started(7, "the scene as written")
+        now[0] = 50.0
+        s.step(Progress("done", 16, 32, "15", "half way", 200.0))
+        assert s.remaining() == pytest.approx(50.0 * 2.5 / 0.5)  # the run under way counts by its steps
+        now[0] = 100.0
+        s.run_finished({"ok": True, "seed": 7, "perturbation": "the scene as written", "reason": None})
+        s.run_started(8, "caquelon moved 2.0 cm")
+    lines = buf.getvalue().splitlines()
+    assert lines == ["run 1/3 seed 7: the scene as written",
+                     "ok   seed 7: the scene as written  [1 of 1 ok, elapsed 1:40, ~3:20 left]",
+                     "run 2/3 seed 8: caquelon moved 2.0 cm"]
+
+
+def test_a_recipe_run_prints_each_step_and_its_waits_towards_their_condition(tmp_path, run_cli):
+    path = tmp_path / "short.yaml"
+    path.write_text(f"""fondue: 1
+recipe: short
+parameters: {{persons: 2}}
+scene: {SCENE}
+steps:
+  - {{name: look, check: "elapsed_s >= 0"}}
+  - name: warm a little
+    wait: {{until: "pot_temperature >= 24", timeout: 600}}
+  - name: open and close
+    repeat:
+      times: 3
+      steps:
+        - {{gripper: {{arm: right, close: {{width: 0.02}}}}}}
+        - {{gripper: {{arm: right, open: true}}}}
+""")
+    res = run_cli("run", str(path))
+    assert res.code == 0, res.err
+    out = res.out
+    assert "\r" not in out and "\x1b" not in out
+    steps = [ln for ln in out.splitlines() if ln.startswith("step ")]
+    assert [s.split("  [")[0] for s in steps] == ["step 1/3 look", "step 2/3 warm a little", "step 3/3 open and close"]
+    assert "kitchen 0.0 s" in steps[1] and "elapsed 0:0" in steps[1]
+    waits = [ln for ln in out.splitlines() if ln.startswith("    warm a little:")]
+    assert 3 <= len(waits) <= 5 and "100 %" in waits[-1] and "of 24" in waits[-1]
+    # the bar is the temperature's way (about 11 s of 600 s timeout at 100 %), not the timeout's
+    assert waits[-1].endswith("s of 600 s timeout") and int(waits[-1].split(", ")[-1].split(" ")[0]) < 60
+    rounds = [ln for ln in out.splitlines() if "round" in ln]
+    assert rounds[-1].startswith("    open and close: [####################] 100 %, round 3/3")
+    assert not any("gripper 2.0" in ln for ln in out.splitlines() if not ln.startswith("  ok"))
