@@ -155,11 +155,12 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
 
 
 def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
-    """Joint 7 by ±0.05 rad (away from its nearer limit) and back, minimum jerk, 1 s."""
+    """Joint 7 by ±0.05 rad (away from its nearer limit) and back, ruckig's jerk-limited path, 1 s."""
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
     from fondue_cli.backends.franka_fault import RobotFault
     from fondue_cli.robot import panda
+    from fondue_cli.robot.model import PANDA_LIMITS
     from fondue_cli.tracking.joint_path import JointPath
 
     st = RobotState()
@@ -173,8 +174,8 @@ def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     step = 0.05 if room_up >= room_down else -0.05
     q1 = q0.copy()
     q1[j] += step
-    paths = [JointPath(q0, q1, panda.DQ_MAX, panda.DDQ_MAX, min_duration=0.5),
-             JointPath(q1, q0, panda.DQ_MAX, panda.DDQ_MAX, min_duration=0.5)]
+    paths = [JointPath(q0, q1, PANDA_LIMITS, min_duration=0.5, dt=backend.dt),
+             JointPath(q1, q0, PANDA_LIMITS, min_duration=0.5, dt=backend.dt)]
     cmd = Command(mode=VELOCITY)
     qd, dqd, ddqd = np.zeros(7), np.zeros(7), np.zeros(7)
     err = 0.0

@@ -41,7 +41,7 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Published joint limits of the Panda (see :mod:`fondue_cli.robot.panda`), shape (7,)."""
+    """Published joint limits of a Franka arm (see :mod:`fondue_cli.robot.panda`), shape (7,)."""
 
     q_min: np.ndarray
     q_max: np.ndarray
@@ -54,6 +54,19 @@ class JointLimits:
 PANDA_LIMITS = JointLimits(
     panda.Q_MIN, panda.Q_MAX, panda.DQ_MAX, panda.TAU_MAX, panda.DDQ_MAX, panda.DDDQ_MAX
 )
+FR3_LIMITS = JointLimits(
+    panda.FR3_Q_MIN, panda.FR3_Q_MAX, panda.FR3_DQ_MAX, panda.FR3_TAU_MAX, panda.FR3_DDQ_MAX, panda.FR3_DDDQ_MAX
+)
+#: The limits of each robot model (``robot:`` of a task's arm): same kinematics, other limits.
+LIMITS = {"panda": PANDA_LIMITS, "fr3": FR3_LIMITS}
+
+
+def limits_of(robot: str) -> JointLimits:
+    """The joint limits of ``robot`` (``panda`` or ``fr3``)."""
+    try:
+        return LIMITS[robot]
+    except KeyError:
+        raise ValueError(f"unknown robot {robot!r}: fondue knows {', '.join(LIMITS)}") from None
 
 
 @dataclass(frozen=True)
@@ -246,6 +259,8 @@ class PandaModel:
         base: placement of ``panda_link0`` in the world (see :func:`se3`); identity if None.
         finger_position: the locked finger joint position (m, each finger, 0..0.04).
         damping: rule for Λ and the M-weighted J⁺ near singularities (see :class:`Damping`).
+        robot: ``panda`` or ``fr3``: the same kinematics and inertias, the robot's joint
+            limits (``limits``; :mod:`fondue_cli.robot.panda`).
     """
 
     nq: int = panda.NQ
@@ -255,6 +270,7 @@ class PandaModel:
         base: pin.SE3 | np.ndarray | tuple | None = None,
         finger_position: float = DEFAULT_FINGER_POSITION,
         damping: Damping | float = DEFAULT_DAMPING,
+        robot: str = "panda",
     ) -> None:
         if not panda.FINGER_MIN <= finger_position <= panda.FINGER_MAX:
             raise ValueError(
@@ -268,7 +284,8 @@ class PandaModel:
         self.data = self.model.createData()  # control cycle (update)
         self.query_data = self.model.createData()  # scratch for stateless queries (FK, IK)
         self.tool_frame_id = self.model.getFrameId(panda.TOOL_FRAME)
-        self.limits = PANDA_LIMITS
+        self.robot = robot
+        self.limits = limits_of(robot)
 
         n = self.nq
         self._q, self._q_ro = _readonly((n,))

@@ -10,7 +10,8 @@ used: its inertias are 0.1 kg m² placeholders.
 Limits are those Franka publishes for the Panda (FER) in "Robot and interface
 specifications", https://frankaemika.github.io/docs/control_parameters.html (also in
 libfranka's ``rate_limiting.h``). The position, velocity and torque limits are checked
-against the URDF by :func:`urdf_limits` in the tests. The FR3 has other limits.
+against the URDF by :func:`urdf_limits` in the tests. The FR3 (Franka Research 3) has the same
+kinematics and other limits: ``FR3_*`` below.
 """
 
 from __future__ import annotations
@@ -76,7 +77,33 @@ CARTESIAN_LIMITS = {
 #: Finger joint range (m, each finger): the gripper opening is twice this.
 FINGER_MIN, FINGER_MAX = 0.0, 0.04
 
-for _a in (Q_MIN, Q_MAX, DQ_MAX, DDQ_MAX, DDDQ_MAX, TAU_MAX, DTAU_MAX):
+# The Franka Research 3 (FR3): the same kinematic chain (Franka's Denavit-Hartenberg table is
+# one for both robots: a, d, α of joints 1-7 and the flange's d = 0.107 m) and the same
+# Franka Hand; fondue uses the Panda's URDF and Gaz et al.'s inertias for it too (Franka
+# publishes no FR3 inertias; the FR3's links differ in mass by a few %, which the trackers'
+# integral action absorbs like any model error). Its joint limits differ: Franka's "Limits for
+# Franka Research 3" table (frankaemika/docs, source/control-parameters-joint-fr3.csv, the
+# same page as above): a narrower range on joints 1, 5 and a wider one on 2, 3, 6, 7; faster
+# joints; 10 rad/s² and 5000 rad/s³ on every joint. The FR3's position-based velocity limits
+# (slower near the range ends) are not modelled: fondue keeps 0.3 of the velocity limit in
+# the move to the start and its plans far inside the range.
+#: FR3 joint position limits q_min, q_max (rad).
+FR3_Q_MIN = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
+FR3_Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
+#: FR3 joint velocity limits (rad/s).
+FR3_DQ_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+#: FR3 joint acceleration limits (rad/s²).
+FR3_DDQ_MAX = np.full(7, 10.0)
+#: FR3 joint jerk limits (rad/s³).
+FR3_DDDQ_MAX = np.full(7, 5000.0)
+#: FR3 joint torque and torque-rate limits: the Panda's (N m, N m/s).
+FR3_TAU_MAX = TAU_MAX.copy()
+FR3_DTAU_MAX = DTAU_MAX.copy()
+#: The robot models fondue knows (``robot:`` of an arm in a task).
+ROBOTS = ("panda", "fr3")
+
+for _a in (Q_MIN, Q_MAX, DQ_MAX, DDQ_MAX, DDDQ_MAX, TAU_MAX, DTAU_MAX, FR3_Q_MIN, FR3_Q_MAX, FR3_DQ_MAX,
+           FR3_DDQ_MAX, FR3_DDDQ_MAX, FR3_TAU_MAX, FR3_DTAU_MAX):
     _a.flags.writeable = False
 
 

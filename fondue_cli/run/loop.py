@@ -3,8 +3,9 @@
 :class:`Run` runs a plan on any backend (:class:`~fondue_cli.backends.base.Backend`) in named
 phases, each a loop of control cycles that return a :class:`~fondue_cli.backends.base.Stop`:
 
-* :meth:`Run.start`: the approach follows a minimum-jerk joint path to the configuration
-  reaching the plan's start (:mod:`fondue_cli.tracking.joint_path`); then the settle phase
+* :meth:`Run.start`: the approach follows ruckig's time-optimal jerk-limited joint path from
+  the arm's current state to the configuration reaching the plan's start
+  (:mod:`fondue_cli.tracking.joint_path`); then the settle phase
   holds the start pose with the task-space tracker for ``settle_time`` (with an imperfect
   model the arm does not end the approach exactly on the pose);
 * :meth:`Run.track`: the plan, sample by sample;
@@ -60,7 +61,7 @@ def arm_models(task: tm.Task, model_error: float = 0.0, seed: int = 0) -> dict[s
     """The controller's model of each arm at its base (inertias perturbed by ``model_error``)."""
     out = {}
     for i, (name, arm) in enumerate(task.arms.items()):
-        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)))
+        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)), robot=arm.robot)
         out[name] = perturb_inertias(model, model_error, seed + 31 * i)
     return out
 
@@ -156,9 +157,9 @@ class Run:
             settlers.append(make_tracker(controller, model, settle_ref, task.tracking, q_start=q0,
                                          joints=(q0[None], np.zeros((1, 7))) if jt is not None else None))
         mode = trackers[0].mode
-        lim = models[names[0]].limits
-        self.paths = [JointPath(states[i].q, q_starts[i], lim.dq_max, lim.ddq_max)
-                      for i in range(len(names))]
+        # from the arm's measured q and q̇ (it may be moving; q̈ is not measured: 0)
+        self.paths = [JointPath(states[i].q, q_starts[i], models[name].limits, dq0=states[i].dq, dt=dt)
+                      for i, name in enumerate(names)]
         #: s of the approach: the slowest arm's joint path
         self.approach_time = max(p.duration for p in self.paths)
         n_plan = plan.arms[names[0]].samples.t.size
@@ -178,8 +179,8 @@ class Run:
         self.states = states
         self.trackers = trackers  # the plan's, one per arm
         self.settlers = settlers  # holding the plan's start pose
-        self.guards = [safety.Guard(lim, mode, dt, task.tracking.max_position_error,
-                                    task.tracking.max_orientation_error) for _ in names]
+        self.guards = [safety.Guard(models[name].limits, mode, dt, task.tracking.max_position_error,
+                                    task.tracking.max_orientation_error) for name in names]
         self.holds = [safety.Hold(models[name], mode, dt) for name in names]
         self.n_plan, self.n_settle, self.n_hold = n_plan, n_settle, n_hold
         self.sink = sink

@@ -5,22 +5,33 @@ pose, close to the arm's current configuration: the reach check's damped least s
 (:func:`fondue_cli.robot.reach.solve_ik`, seeded with the current q, 0.1 mm / 1 mrad)
 refined by Newton steps to 1e-10 m / 1e-10 rad, since tracking then starts from it.
 
-:class:`JointPath` is the minimum-jerk path ``q(s) = q₀ + (q₁ − q₀)(10s³ − 15s⁴ + 6s⁵)``,
-s = t/T, at rest at both ends, with T the shortest time that keeps every joint within
-``fraction`` of its velocity and acceleration limits (peak |q̇| = 1.875 Δq/T,
-peak |q̈| = 5.774 Δq/T²). :class:`JointPathTracker` follows it: computed torque
+:class:`JointPath` is ruckig's time-optimal jerk-limited trajectory (the library franky
+uses for the same move; Berscheid & Kröger 2021, "Jerk-limited Real-time Trajectory
+Generation with Arbitrary Target States") from the arm's current state (q₀, q̇₀, q̈₀; the
+arm may be moving) to q₁ at rest: the shortest T with |q̇ⱼ| ≤ f·q̇ⱼ,max, |q̈ⱼ| ≤ f·q̈ⱼ,max,
+|q⃛ⱼ| ≤ f·q⃛ⱼ,max for every joint j and all t (f = ``fraction`` of the robot's limits; an arm
+already faster than that is first braked within them), all joints synchronised to arrive
+together. It is computed once, sampled at the control period into a table before the move
+(ruckig's ``Trajectory.at_time``), and read in the control cycle by index.
+:func:`minimum_jerk_duration` is the duration of the minimum-jerk path fondue used before,
+``q(s) = q₀ + (q₁ − q₀)(10s³ − 15s⁴ + 6s⁵)`` (peak |q̇| = 1.875 Δq/T, |q̈| = 5.774 Δq/T²,
+|q⃛| = 60 Δq/T³), for comparison (benchmarks/start_move.py).
+:class:`JointPathTracker` follows the path: computed torque
 ``τ = M (q̈_d + 2ω (q̇_d − q̇) + ω² (q_d − q)) + h`` (torque control) or
 ``q̇ = q̇_d + ω (q_d − q)`` (velocity control), a backend-agnostic ``step(state)``.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
+import ruckig
 
 from fondue_cli.backends.base import TORQUE, Command, RobotState
 from fondue_cli.robot import panda
-from fondue_cli.robot.model import PandaModel
+from fondue_cli.robot.model import JointLimits, PandaModel
 from fondue_cli.robot.reach import ik_seeds, solve_ik
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -87,37 +98,81 @@ def _pose_error(model: PandaModel, q, position, rotation) -> tuple[float, float]
     return float(np.linalg.norm(position - p)), float(np.linalg.norm(pin.log3(rotation @ R.T)))
 
 
-class JointPath:
-    """Minimum-jerk joint path from q0 to q1 (see the module docstring)."""
+def minimum_jerk_duration(q0: np.ndarray, q1: np.ndarray, limits: JointLimits, fraction: float = 0.3) -> float:
+    """T of the minimum-jerk path from rest to rest within ``fraction`` of the limits:
+    ``max_j max(1.875 Δqⱼ/v, √(5.7735 Δqⱼ/a), ∛(60 Δqⱼ/j))`` (v, a, j = fraction · limits)."""
+    d = np.abs(np.asarray(q1, float) - np.asarray(q0, float))
+    t_v = 1.875 * d / (fraction * limits.dq_max)
+    t_a = np.sqrt(5.7735 * d / (fraction * limits.ddq_max))
+    t_j = np.cbrt(60.0 * d / (fraction * limits.dddq_max))
+    return float(max(t_v.max(), t_a.max(), t_j.max()))
 
-    def __init__(self, q0: np.ndarray, q1: np.ndarray, dq_max: np.ndarray, ddq_max: np.ndarray,
-                 fraction: float = 0.3, min_duration: float = 0.0) -> None:
+
+class JointPath:
+    """ruckig's time-optimal joint trajectory to q1 (see the module docstring).
+
+    Args:
+        q0, q1: the arm's joints now and the target (rad, (7,)).
+        limits: the robot's joint limits (velocity, acceleration, jerk are used).
+        fraction: of those limits the move keeps within.
+        min_duration: s, the move takes at least this long.
+        dq0, ddq0: the arm's joint velocity and acceleration now (default at rest).
+        dt: the control period the table is sampled at (s).
+    """
+
+    def __init__(self, q0: np.ndarray, q1: np.ndarray, limits: JointLimits, fraction: float = 0.3,
+                 min_duration: float = 0.0, dq0: np.ndarray | None = None, ddq0: np.ndarray | None = None,
+                 dt: float = 0.001) -> None:
         self.q0 = np.array(q0, float)
         self.q1 = np.array(q1, float)
-        d = np.abs(self.q1 - self.q0)
-        t_v = 1.875 * d / (fraction * np.asarray(dq_max))
-        t_a = np.sqrt(5.7735 * d / (fraction * np.asarray(ddq_max)))
-        T = float(max(t_v.max(), t_a.max(), min_duration))
-        self.duration = T if T > 0 else 0.0
+        self.dt = float(dt)
+        n = self.q0.size
+        dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, float)
+        ddq0 = np.zeros(n) if ddq0 is None else np.asarray(ddq0, float)
+        self.limits = (fraction * np.asarray(limits.dq_max), fraction * np.asarray(limits.ddq_max),
+                       fraction * np.asarray(limits.dddq_max))
+        if np.abs(self.q1 - self.q0).max() < 1e-12 and not dq0.any() and not ddq0.any():
+            self.duration = 0.0
+            self.table = (self.q1[None].copy(), np.zeros((1, n)), np.zeros((1, n)))
+            return
+        inp = ruckig.InputParameter(n)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = self.q0, dq0, ddq0
+        inp.target_position, inp.target_velocity, inp.target_acceleration = self.q1, np.zeros(n), np.zeros(n)
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = self.limits
+        if min_duration > 0.0:
+            inp.minimum_duration = float(min_duration)
+        traj = ruckig.Trajectory(n)
+        result = ruckig.Ruckig(n).calculate(inp, traj)
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            raise ValueError(f"ruckig cannot compute the move to the start ({result}): "
+                             f"q0 {self.q0.tolist()}, dq0 {dq0.tolist()}, q1 {self.q1.tolist()}")
+        self.duration = float(traj.duration)
+        steps = int(math.ceil(self.duration / self.dt - 1e-9))
+        q, dq, ddq = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
+        for k in range(steps + 1):
+            q[k], dq[k], ddq[k] = traj.at_time(min(k * self.dt, self.duration))
+        q[steps], dq[steps], ddq[steps] = self.q1, 0.0, 0.0  # at T: the target, at rest (ruckig's to 1e-15)
+        self.table = (q, dq, ddq)
 
     def sample(self, t: float, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> None:
-        """q, q̇, q̈ of the path at time t (s from its start), into the given arrays."""
-        T = self.duration
-        delta = self.q1 - self.q0
-        if T <= 0.0 or t >= T:
-            q[:] = self.q1
-            dq[:] = 0.0
-            ddq[:] = 0.0
+        """q, q̇, q̈ of the path at time t (s from its start), into the given arrays: the
+        table's row at t/dt, linearly interpolated between the two rows around it (off the
+        control period's grid only)."""
+        tq, tdq, tddq = self.table
+        last = tq.shape[0] - 1
+        f = max(t, 0.0) / self.dt
+        k = int(f)
+        if k >= last:
+            q[:], dq[:], ddq[:] = tq[last], tdq[last], tddq[last]
             return
-        s = max(t, 0.0) / T
-        s2 = s * s
-        pos = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
-        vel = 30.0 * s2 * (1.0 - s) ** 2 / T
-        acc = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T)
-        np.multiply(delta, pos, out=q)
-        q += self.q0
-        np.multiply(delta, vel, out=dq)
-        np.multiply(delta, acc, out=ddq)
+        w = f - k
+        if w < 1e-6:
+            q[:], dq[:], ddq[:] = tq[k], tdq[k], tddq[k]
+            return
+        for out, tab in ((q, tq), (dq, tdq), (ddq, tddq)):
+            np.subtract(tab[k + 1], tab[k], out=out)
+            out *= w
+            out += tab[k]
 
 
 class JointPathTracker:
