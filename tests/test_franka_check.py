@@ -122,3 +122,25 @@ def test_the_fci_client_listens_for_states_on_the_interface_that_reaches_the_rob
 
     assert len(bound) == 1 and bound[0][0] not in ("", "0.0.0.0")  # not every interface
     assert ipaddress.ip_address(bound[0][0]).is_loopback  # the interface that reaches this robot
+
+
+@pytest.mark.parametrize("model", ["panda", "fr3"])
+def test_check_says_which_robot_it_found(run_cli, tmp_path, model):
+    """The FCI does not name the robot: its URDF's joint limits tell a Panda from an FR3
+    (the emulator serves either), and the joint margins are the robot's."""
+    need_pylibfranka()
+    from fondue_cli.backends.fci.testing import Emulator
+
+    js = tmp_path / "check.json"
+    with Emulator(["--robot-model", model]) as emu:
+        res = run_cli("check", "--backend", "franka", "--robot", emu.addresses[0], "--no-motion", "--json", str(js))
+    assert res.code == 0, res.err
+    report = json.loads(js.read_text())
+    by_name = {c["check"].split(": ", 1)[-1]: c for c in report["checks"]}
+    assert by_name["robot"]["status"] == "ok"
+    assert by_name["robot"]["detail"].startswith({"panda": "a Panda (Franka Emika Robot, FER)",
+                                                  "fr3": "an FR3 (Franka Research 3)"}[model])
+    assert report["robots"][0]["robot"] == model
+    # joint 6 at READY_Q = pi/2: 1.588 rad above the Panda's -0.0175, 1.026 above the FR3's 0.5445
+    margin6 = report["robots"][0]["joint_margins_rad"][5]
+    assert margin6 == pytest.approx({"panda": 1.5883, "fr3": 1.0263}[model], abs=2e-3)

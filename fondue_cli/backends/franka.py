@@ -141,7 +141,8 @@ class FrankaBackend:
         self.recover_on_start = recover
         self.check_mounting = check_mounting
         self.realtime, self.realtime_why = scheduling(realtime, robots.values())
-        self.arms = [_Arm(i, n, a, models[n], CommandLimits(self.dt)) for i, (n, a) in enumerate(robots.items())]
+        self.arms = [_Arm(i, n, a, models[n], CommandLimits(self.dt, models[n].limits))  # the robot's limits
+                     for i, (n, a) in enumerate(robots.items())]
         for a in self.arms:
             a.data = a.model.model.createData()
         self._t = 0.0

@@ -1,4 +1,4 @@
-"""The Panda's limits on a command, enforced before it leaves for the robot (every cycle).
+"""The robot's limits on a command, enforced before it leaves for the robot (every cycle).
 
 :class:`CommandLimits` holds one arm's limits and the little it remembers between cycles (the
 torque and velocity last sent, the acceleration last commanded):
@@ -8,8 +8,9 @@ torque and velocity last sent, the acceleration last commanded):
 * velocity: q̇_c = clip(q̇, −v_lo, v_hi) with v_hi = min(v_max, √(2 a_max (q_hi − q))) and
   v_lo = min(v_max, √(2 a_max (q − q_lo))) (slow enough near a position limit to stop before
   it), then its acceleration a = (q̇_c − q̇_c⁻)/dt kept within a_max and within j_max · dt of
-  the previous one; v_max, a_max, j_max are :data:`VELOCITY_MARGIN` of the Panda's limits,
-  q_lo, q_hi its position limits 0.01 rad inside.
+  the previous one; v_max, a_max, j_max are :data:`VELOCITY_MARGIN` of the robot's limits
+  (the Panda's or the FR3's: the arm model's ``limits``), q_lo, q_hi its position limits
+  0.01 rad inside.
 
 Real-time discipline: the per-cycle methods work in preallocated arrays (``out=``), nothing
 is allocated.
@@ -20,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from fondue_cli.robot import panda
+from fondue_cli.robot.model import PANDA_LIMITS, JointLimits
 
 #: Fraction of the velocity, acceleration and jerk limits a velocity command may use.
 VELOCITY_MARGIN = 0.95
@@ -28,17 +30,18 @@ POSITION_MARGIN = 0.01
 
 
 class CommandLimits:
-    """One arm's command limits at control period ``dt`` (see the module docstring)."""
+    """One arm's command limits at control period ``dt`` (see the module docstring), for a
+    robot with joint limits ``limits`` (the Panda's by default)."""
 
-    def __init__(self, dt: float) -> None:
+    def __init__(self, dt: float, limits: JointLimits = PANDA_LIMITS) -> None:
         self.dt = dt
-        self.tau_max = np.asarray(panda.TAU_MAX, float)
-        self.dtau = np.asarray(panda.DTAU_MAX, float) * dt
-        self.v_max = VELOCITY_MARGIN * np.asarray(panda.DQ_MAX, float)
-        self.a_max = VELOCITY_MARGIN * np.asarray(panda.DDQ_MAX, float)
-        self.j_step = VELOCITY_MARGIN * np.asarray(panda.DDDQ_MAX, float) * dt
-        self.q_lo = np.asarray(panda.Q_MIN, float) + POSITION_MARGIN
-        self.q_hi = np.asarray(panda.Q_MAX, float) - POSITION_MARGIN
+        self.tau_max = np.asarray(limits.tau_max, float)
+        self.dtau = np.asarray(panda.DTAU_MAX, float) * dt  # 1000 N m/s: Panda and FR3
+        self.v_max = VELOCITY_MARGIN * np.asarray(limits.dq_max, float)
+        self.a_max = VELOCITY_MARGIN * np.asarray(limits.ddq_max, float)
+        self.j_step = VELOCITY_MARGIN * np.asarray(limits.dddq_max, float) * dt
+        self.q_lo = np.asarray(limits.q_min, float) + POSITION_MARGIN
+        self.q_hi = np.asarray(limits.q_max, float) - POSITION_MARGIN
         self.tau_d = np.zeros(7)  # the torque command sent last (without gravity)
         self.v = np.zeros(7)
         self.v_prev = np.zeros(7)  # the velocity command sent last

@@ -59,6 +59,7 @@ class ArmSpec:
     base_position: np.ndarray
     base_orientation: np.ndarray
     q0: np.ndarray | None = None  # initial configuration (default READY_Q)
+    robot: str = "panda"  # panda or fr3: the same kinematics, the robot's joint limits
 
 
 @dataclass
@@ -74,7 +75,7 @@ class _Arm:
         self.spec = spec
         self.name = spec.name
         R = quat.to_matrix(spec.base_orientation)
-        self.model = PandaModel(base=(np.asarray(spec.base_position, float), R))  # the truth
+        self.model = PandaModel(base=(np.asarray(spec.base_position, float), R), robot=spec.robot)  # the truth
         self.body = pb.loadURDF(
             str(panda.pybullet_urdf_path()), basePosition=list(map(float, spec.base_position)),
             baseOrientation=list(map(float, quat.to_xyzw(spec.base_orientation))),

@@ -27,6 +27,7 @@ from fondue_cli.exceptions import HandshakeError
 from fondue_cli.output.atomic import write_text
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skipped"
+ROBOT_NAMES = {"panda": "a Panda (Franka Emika Robot, FER)", "fr3": "an FR3 (Franka Research 3)"}
 
 
 def _item(name: str, status: str, detail: str) -> dict[str, str]:
@@ -76,7 +77,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.fci import protocol as P
     from fondue_cli.backends.fci.client import probe
-    from fondue_cli.robot import panda
+    from fondue_cli.robot.model import identify, limits_of
 
     out: dict[str, Any] = {"name": name, "address": address}
     checks: list[dict[str, str]] = []
@@ -90,8 +91,11 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     out["connect_ms"] = round(p.connect_ms, 2)
     out["handshake_ms"] = round(p.handshake_ms, 2)
     if not p.compatible:
+        theirs = P.SERVER_VERSIONS.get(p.server_version, "a version libfranka's table does not list")
         checks.append(_item(f"{who}: firmware/library", FAIL,
-                            f"the robot speaks FCI protocol v{p.server_version}, this libfranka v{P.VERSION}"))
+                            f"the robot speaks FCI protocol v{p.server_version} ({theirs}); pylibfranka "
+                            f"{P.LIBFRANKA_VERSION} speaks v{P.VERSION} ({P.SERVER_VERSIONS[P.VERSION]}) only: "
+                            "update the robot's system in Desk (an FR3), or see docs/franka.md"))
         return out, checks
     checks.append(_item(f"{who}: firmware/library", OK, f"FCI protocol v{p.server_version} on both sides "
                         f"(TCP connect {p.connect_ms:.1f} ms, handshake {p.handshake_ms:.1f} ms)"))
@@ -100,10 +104,19 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     checks.append(_item(f"{who}: robot model", OK if not missing and p.has_flange else FAIL,
                         "URDF with joint1..joint7 and link8" if not missing and p.has_flange
                         else f"URDF lacks {', '.join(missing) or 'link8'}"))
+    robot = identify(p.limits["q_min"], p.limits["q_max"], p.limits["dq_max"]) if p.limits is not None else None
+    out["robot"] = robot
+    if robot is not None:
+        checks.append(_item(f"{who}: robot", OK, f"{ROBOT_NAMES[robot]}: its URDF's joint limits are the "
+                            f"{robot}'s (fondue's robot model '{robot}'; the FCI does not name the robot)"))
+    else:
+        checks.append(_item(f"{who}: robot", WARN, "its URDF's joint limits are neither the Panda's nor the "
+                            "FR3's: checked against the Panda's"))
+    lim = limits_of(robot or "panda")
     st = p.state or {}
     out["state"] = st
     q = np.asarray(st.get("q", [0.0] * 7))
-    lo, hi = np.asarray(panda.Q_MIN), np.asarray(panda.Q_MAX)
+    lo, hi = np.asarray(lim.q_min), np.asarray(lim.q_max)
     margin = np.minimum(q - lo, hi - q)
     out["joint_margins_rad"] = [round(float(m), 4) for m in margin]
     j = int(np.argmin(margin))
@@ -126,7 +139,7 @@ def _robot_section(name: str, address: str, realtime: str, recover: bool, motion
     from fondue_cli.backends.franka_fault import RobotFault
     from fondue_cli.robot.model import PandaModel
 
-    model = PandaModel()
+    model = PandaModel(robot=robot or "panda")
     try:
         backend = FrankaBackend({name: address}, {name: model}, realtime=realtime, recover=recover,
                                 check_mounting=False)
@@ -159,23 +172,22 @@ def _tiny_motion(backend, checks, who: str) -> dict[str, Any]:
     # lazy, like this module (cli.LazyGroup): PyBullet and Pinocchio, ~0.5 s
     from fondue_cli.backends.base import VELOCITY, Command, RobotState
     from fondue_cli.backends.franka_fault import RobotFault
-    from fondue_cli.robot import panda
-    from fondue_cli.robot.model import PANDA_LIMITS
     from fondue_cli.tracking.joint_path import JointPath
 
     st = RobotState()
     backend.read(0, st)
     q0 = st.q.copy()
     j = 6
-    room_up, room_down = panda.Q_MAX[j] - q0[j], q0[j] - panda.Q_MIN[j]
+    lim = backend.arms[0].model.limits  # the robot found's (Panda or FR3)
+    room_up, room_down = lim.q_max[j] - q0[j], q0[j] - lim.q_min[j]
     if max(room_up, room_down) < 0.15:
         checks.append(_item(f"{who}: tiny motion", SKIP, "joint 7 has no room (< 0.15 rad to its limits)"))
         return {}
     step = 0.05 if room_up >= room_down else -0.05
     q1 = q0.copy()
     q1[j] += step
-    paths = [JointPath(q0, q1, PANDA_LIMITS, min_duration=0.5, dt=backend.dt),
-             JointPath(q1, q0, PANDA_LIMITS, min_duration=0.5, dt=backend.dt)]
+    paths = [JointPath(q0, q1, lim, min_duration=0.5, dt=backend.dt),
+             JointPath(q1, q0, lim, min_duration=0.5, dt=backend.dt)]
     cmd = Command(mode=VELOCITY)
     qd, dqd, ddqd = np.zeros(7), np.zeros(7), np.zeros(7)
     err = 0.0

@@ -9,6 +9,7 @@ See docs/franka.md.
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 
@@ -44,9 +45,12 @@ class _Stop(Exception):
 @click.option("--lockstep-timeout", type=click.FloatRange(0.001, 10.0), default=0.5, show_default=True,
               help="lockstep: wall seconds to wait for a command before the tick counts it lost.")
 @click.option("--quiet", is_flag=True, help="Print only the ready line and errors.")
+@click.option("--robot-model", type=click.Choice(["panda", "fr3"]), default=None,
+              help="Which robot every arm is: its joint limits (in the URDF it serves and in its "
+              "checks). Default: each arm's robot: in --task, else panda.")
 def fci_sim(arms: int | None, clock: str, task_file: str | None, addresses: tuple[str, ...],
             allow_remote: bool, faults: tuple[str, ...], model_error: float, seed: int,
-            lockstep_timeout: float, quiet: bool) -> None:
+            lockstep_timeout: float, quiet: bool, robot_model: str | None) -> None:
     """Emulate Franka Pandas for the real libfranka client (FCI, libfranka 0.21).
 
     Prints one line per arm with its address, then "ready"; runs until Ctrl-C or SIGTERM.
@@ -67,11 +71,12 @@ def fci_sim(arms: int | None, clock: str, task_file: str | None, addresses: tupl
         if arms is not None and arms != len(task.arms):
             raise FondueError(f"--arms {arms}: the task {task_file} has {len(task.arms)} arms",
                               exit_code=2)
-        specs = [ArmSpec(n, a.base_position, a.base_orientation) for n, a in task.arms.items()]
+        specs = [ArmSpec(n, a.base_position, a.base_orientation, robot=robot_model or a.robot)
+                 for n, a in task.arms.items()]
         names = list(task.arms)
         objects = tuple(task.objects.values())
     else:
-        specs = default_layout(arms or 1)
+        specs = [dataclasses.replace(s, robot=robot_model or "panda") for s in default_layout(arms or 1)]
     n = len(specs)
     if addresses and len(addresses) != n:
         raise FondueError(f"--address given {len(addresses)} times for {n} arm(s): give one per arm",

@@ -55,7 +55,7 @@ def object_clearances(task: m.Task) -> dict[str, float]:
 
 def task_arms(task: m.Task) -> dict[str, PandaModel]:
     """Each arm's model at its base (nominal: the planner's)."""
-    return {name: PandaModel(base=(a.base_position, quat.to_matrix(a.base_orientation)))
+    return {name: PandaModel(base=(a.base_position, quat.to_matrix(a.base_orientation)), robot=a.robot)
             for name, a in task.arms.items()}
 
 

@@ -14,7 +14,6 @@ import numpy as np
 from fondue_cli.exceptions import JointPlanError
 from fondue_cli.planning.joint_samples import Arm, null_vectors
 from fondue_cli.robot.batch import pose_error
-from fondue_cli.robot.panda import DDDQ_MAX, DDQ_MAX, DQ_MAX, Q_MAX, Q_MIN
 
 #: Pose accuracy of the joint trajectory at every sample (m, rad).
 POSE_TOLERANCE = 1e-9
@@ -69,8 +68,9 @@ def figures(a: Arm, q: np.ndarray, dq: np.ndarray) -> JointTrajectory:
         s, j = np.unravel_index(int(np.argmax(f)), f.shape)
         return float(f[s, j]), int(j), float(t[s])
 
-    span = Q_MAX - Q_MIN
-    margin = np.minimum(q - Q_MIN, Q_MAX - q) / span
+    lim = a.model.limits  # the arm's robot's (panda or fr3)
+    span = lim.q_max - lim.q_min
+    margin = np.minimum(q - lim.q_min, lim.q_max - q) / span
     s, j = np.unravel_index(int(np.argmin(margin)), margin.shape)
     J = a.kin.jacobian(q)
     JJt = J @ np.swapaxes(J, 1, 2)
@@ -79,8 +79,8 @@ def figures(a: Arm, q: np.ndarray, dq: np.ndarray) -> JointTrajectory:
     n = null_vectors(J)
     self_motion = n * np.sum(n * dq, axis=1, keepdims=True)
     v_k = a.knot_velocities()
-    return JointTrajectory(t, q, dq, a.q_k.copy(), v_k, pos_err, rot_err, peak(dq, DQ_MAX), peak(ddq, DDQ_MAX),
-                           peak(dddq, DDDQ_MAX), (float(margin[s, j]), int(j), float(t[s])),
+    return JointTrajectory(t, q, dq, a.q_k.copy(), v_k, pos_err, rot_err, peak(dq, lim.dq_max), peak(ddq, lim.ddq_max),
+                           peak(dddq, lim.dddq_max), (float(margin[s, j]), int(j), float(t[s])),
                            (float(sv[k]), float(t[k])), self_motion)
 
 
@@ -131,7 +131,7 @@ def check(arms: list[Arm], out: dict[str, JointTrajectory], samples, clearance, 
                 kind = "acceleration" if what == "accelerate" else "jerk"
                 raise JointPlanError(kind, a.name, t,
                                      f"arm '{a.name}': joint {j + 1} would {what} at {frac * 100:.0f} % of the "
-                                     f"Panda's {kind} limit at t = {t:.3f} s",
+                                     f"{a.model.robot}'s {kind} limit at t = {t:.3f} s",
                                      {"joint": j + 1})
         sv, t = jt.min_singular_value
         if sv < SINGULAR:

@@ -13,15 +13,15 @@ import pinocchio as pin
 
 from fondue_cli.exceptions import JointPlanError
 from fondue_cli.planning.joint_samples import Arm, newton
-from fondue_cli.robot.panda import Q_MAX, Q_MIN
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def _limit_push(q: np.ndarray, band: float = 0.25, gain: float = 0.5) -> np.ndarray:
+def _limit_push(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, band: float = 0.25, gain: float = 0.5
+                ) -> np.ndarray:
     """A self-motion step away from the joint limits: ``γ (clip(q, l, u) − q)`` with l, u
     ``band`` inside the limits (the posture task's repulsion, without its attraction)."""
-    return gain * (np.clip(q, Q_MIN + band, Q_MAX - band) - q)
+    return gain * (np.clip(q, lo + band, hi - band) - q)
 
 
 def project_one(arm: Arm, q: np.ndarray, k: int, push: bool) -> tuple[np.ndarray, float]:
@@ -49,7 +49,7 @@ def project_one(arm: Arm, q: np.ndarray, k: int, push: bool) -> tuple[np.ndarray
         big = float(np.abs(step).max())
         q = q + (step if big < 0.5 else step * (0.5 / big))
         if push and it == 0:
-            z = _limit_push(q)
+            z = _limit_push(q, model.limits.q_min, model.limits.q_max)
             q = q + z - Jp @ (J @ z)
     return q, err
 
@@ -126,13 +126,14 @@ def start_candidates(a: Arm, seed: np.ndarray):
     seen: list[np.ndarray] = []
 
     def fresh(q: np.ndarray, err: float) -> bool:
-        if err > 1e-9 or np.any(q < Q_MIN) or np.any(q > Q_MAX):
+        if err > 1e-9 or np.any(q < a.model.limits.q_min) or np.any(q > a.model.limits.q_max):
             return False
         if any(float(np.abs(q - x).max()) < 0.05 for x in seen):
             return False
         seen.append(q)
         return True
 
+    Q_MIN, Q_MAX = a.model.limits.q_min, a.model.limits.q_max  # the arm's robot's (panda or fr3)
     q, err = project_one(a, np.clip(seed, Q_MIN, Q_MAX), 0, push=False)
     if fresh(q, err):
         yield q

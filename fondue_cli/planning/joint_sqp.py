@@ -29,7 +29,6 @@ from fondue_cli.lqt.qp import QP, solve
 from fondue_cli.planning.joint_clearance import ClearanceModel, ClearanceRow, clearance_rows_at, close_samples
 from fondue_cli.planning.joint_rollout import MAX_KNOT_JUMP
 from fondue_cli.planning.joint_samples import Arm, newton
-from fondue_cli.robot.panda import DDQ_MAX, DQ_MAX, Q_MAX, Q_MIN
 
 #: Position margin ρ kept inside every joint range (rad).
 LIMIT_MARGIN = 0.05
@@ -123,10 +122,11 @@ def _merit(arms: list[Arm], rows: list[ClearanceRow], d_min: float, post: dict[s
     """cost + PENALTY · violation at the current knots (the QP's objective at α = 0)."""
     K, h = arms[0].path.K, arms[0].path.knot_dt
     _, c = _smoothness(arms, K, h, post, posture_weight)
-    lo, hi = Q_MIN + LIMIT_MARGIN, Q_MAX - LIMIT_MARGIN
-    v_lim = SPEED_FRACTION * h * DQ_MAX
     bad = 0.0
     for a in arms:
+        lim = a.model.limits  # the arm's robot's (panda or fr3)
+        lo, hi = lim.q_min + LIMIT_MARGIN, lim.q_max - LIMIT_MARGIN
+        v_lim = SPEED_FRACTION * h * lim.dq_max
         q = a.q_k
         bad += float(np.sum(np.maximum(q - hi, 0.0)) + np.sum(np.maximum(lo - q, 0.0)))
         if K > 1:
@@ -201,9 +201,6 @@ def _qp_step(arms: list[Arm], clearance_rows: list[ClearanceRow], d_min: float, 
     D = arms[0].path.D
     n_alpha = len(arms) * K
     A, c = _smoothness(arms, K, h, posture, posture_weight)
-    lo_lim, hi_lim = Q_MIN + LIMIT_MARGIN, Q_MAX - LIMIT_MARGIN
-    v_lim = SPEED_FRACTION * h * DQ_MAX
-    a_lim = SPEED_FRACTION * h * h * DDQ_MAX
     # soft rows  g·α ≤ b + s  as (row cols, row vals, b); every row gets its own slack
     r_idx, c_idx, vals, rhs = [], [], [], []
     n_rows = 0
@@ -220,6 +217,10 @@ def _qp_step(arms: list[Arm], clearance_rows: list[ClearanceRow], d_min: float, 
 
     index = {a.name: i for i, a in enumerate(arms)}
     for i, a in enumerate(arms):
+        lim = a.model.limits  # the arm's robot's (panda or fr3)
+        lo_lim, hi_lim = lim.q_min + LIMIT_MARGIN, lim.q_max - LIMIT_MARGIN
+        v_lim = SPEED_FRACTION * h * lim.dq_max
+        a_lim = SPEED_FRACTION * h * h * lim.ddq_max
         q, n = a.q_k, a.n_k
         cols = np.repeat(np.arange(K)[:, None] + i * K, 7, 1)
         up = (hi_lim - q < trust + 0.05) & (np.abs(n) > 1e-12)

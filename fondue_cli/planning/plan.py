@@ -305,7 +305,7 @@ def _hand_paths(task: m.Task, tl: Timeline, arms: dict[str, ArmPlan], starts: di
     paths, seeds = {}, {}
     for name, ap in arms.items():
         arm = task.arms[name]
-        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)))
+        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)), robot=arm.robot)
         s = ap.samples
         paths[name] = (model, HandPath(tl.dt, tl.D, s.position, quat.to_matrix(s.orientation),
                                        s.velocity, s.angular_velocity, tl.order))

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotri as _potri
 
@@ -59,6 +60,19 @@ FR3_LIMITS = JointLimits(
 )
 #: The limits of each robot model (``robot:`` of a task's arm): same kinematics, other limits.
 LIMITS = {"panda": PANDA_LIMITS, "fr3": FR3_LIMITS}
+
+
+def identify(q_min: ArrayLike, q_max: ArrayLike, dq_max: ArrayLike, tol: float = 1e-3) -> str | None:
+    """Which robot model has these joint limits (rad, rad/s; (7,) each): the one of
+    :data:`LIMITS` whose range and velocity limits all lie within ``tol`` of them, else None.
+    The FCI does not name the robot; its URDF's ``<limit>`` tags tell a Panda from an FR3
+    (their ranges differ by 0.15 rad on joint 1, their velocity limits by 0.445 rad/s)."""
+    got = np.concatenate([np.asarray(q_min, float), np.asarray(q_max, float), np.asarray(dq_max, float)])
+    for name, lim in LIMITS.items():
+        want = np.concatenate([lim.q_min, lim.q_max, lim.dq_max])
+        if got.shape == want.shape and float(np.abs(got - want).max()) <= tol:
+            return name
+    return None
 
 
 def limits_of(robot: str) -> JointLimits:

@@ -61,7 +61,7 @@ def run_in_sim(task: tm.Task, controller: str | None = None, *, gui: bool = Fals
                model_error: float = 0.0, seed: int = 0, sink: McapSink | None = None,
                log_file: str | None = None) -> FinishedRun:
     """The task on simulated Pandas (the task's objects in the world); the result and report."""
-    specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
+    specs = [ArmSpec(name, arm.base_position, arm.base_orientation, robot=arm.robot) for name, arm in task.arms.items()]
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
         result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)

@@ -59,7 +59,7 @@ def synthetic_run(plan) -> SyntheticRun:
     rng = np.random.default_rng(0)
     for name, ap in plan.arms.items():
         arm = plan.task.arms[name]
-        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)))
+        model = PandaModel(base=(arm.base_position, quat.to_matrix(arm.base_orientation)), robot=arm.robot)
         s = ap.samples
         t = s.t
         n = len(t)

@@ -30,7 +30,7 @@ from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_sou
 
 FORMAT_VERSION = 1
 SYSTEMS = ("double_integrator", "single_integrator")
-ROBOTS = ("panda",)
+ROBOTS = panda.ROBOTS  # panda, fr3: the same kinematics, their own joint limits
 PRIORITIES = ("position", "orientation", "none")
 DEFAULT_DT = 0.001
 DEFAULT_KNOT_DT = 0.01

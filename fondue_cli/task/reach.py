@@ -19,13 +19,13 @@ from fondue_cli.task import model as m
 
 
 @lru_cache(maxsize=16)
-def _model(base_p: tuple[float, ...], base_q: tuple[float, ...]):
-    return PandaModel(base=(np.array(base_p), quat.to_matrix(np.array(base_q))))
+def _model(base_p: tuple[float, ...], base_q: tuple[float, ...], robot: str):
+    return PandaModel(base=(np.array(base_p), quat.to_matrix(np.array(base_q))), robot=robot)
 
 
-def arm_model(base_position: np.ndarray, base_orientation: np.ndarray):
-    """The (cached) Panda model placed at this base."""
-    return _model(tuple(map(float, base_position)), tuple(map(float, base_orientation)))
+def arm_model(base_position: np.ndarray, base_orientation: np.ndarray, robot: str = "panda"):
+    """The (cached) model of ``robot`` (panda or fr3: its joint limits) placed at this base."""
+    return _model(tuple(map(float, base_position)), tuple(map(float, base_orientation)), robot)
 
 
 def home_pose(base_position: np.ndarray, base_orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +37,7 @@ def home_pose(base_position: np.ndarray, base_orientation: np.ndarray) -> tuple[
 def check_reach(arms: dict[str, m.Arm], constraints: list[m.Constraint], diags: Diagnostics) -> None:
     """Report start, goal and point constraints that the arm cannot reach."""
     for arm in arms.values():
-        model = arm_model(arm.base_position, arm.base_orientation)
+        model = arm_model(arm.base_position, arm.base_orientation, arm.robot)
         for label, pose in (("start", arm.start), ("goal", arm.goal)):
             if pose is None or pose.kind == "home":
                 continue

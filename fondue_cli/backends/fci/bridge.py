@@ -50,7 +50,7 @@ from fondue_cli.backends.base import TORQUE, VELOCITY, Command, RobotState
 from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
-from fondue_cli.robot.model import build_arm_model
+from fondue_cli.robot.model import build_arm_model, limits_of
 
 from . import protocol as P
 from .robot_model import end_effector_load, flange_to_tool
@@ -76,13 +76,14 @@ class ArmBody:
         self.data = self.model.createData()
         self.tool = self.model.getFrameId(panda.TOOL_FRAME)
         self.flange = self.model.getFrameId("panda_link8")
-        self.tau_max = np.asarray(panda.TAU_MAX, float)
+        lim = limits_of(spec.robot)  # the emulated robot's (Panda or FR3) limits
+        self.tau_max = np.asarray(lim.tau_max, float)
         self.tau_limit = self.tau_max * float(torque_limit_scale)
-        self.dq_max = np.asarray(panda.DQ_MAX, float)
-        self.ddq_max = np.asarray(panda.DDQ_MAX, float)
-        self.dddq_max = np.asarray(panda.DDDQ_MAX, float)
+        self.dq_max = np.asarray(lim.dq_max, float)
+        self.ddq_max = np.asarray(lim.ddq_max, float)
+        self.dddq_max = np.asarray(lim.dddq_max, float)
         self.dtau_max = np.asarray(panda.DTAU_MAX, float)
-        self.q_min, self.q_max = np.asarray(panda.Q_MIN, float), np.asarray(panda.Q_MAX, float)
+        self.q_min, self.q_max = np.asarray(lim.q_min, float), np.asarray(lim.q_max, float)
         self.mode = IDLE
         self.robot_mode = P.RobotMode.IDLE
         self.motion_mode = P.MotionGeneratorMode.IDLE

@@ -33,6 +33,8 @@ class ProbeResult:
     state: dict | None = None
     joints: list[str] = field(default_factory=list)
     has_flange: bool = False
+    #: the URDF's <limit> of joint1..joint7: q_min, q_max, dq_max (rad, rad/s), when it has them
+    limits: dict[str, list[float]] | None = None
 
 
 def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
@@ -144,6 +146,7 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
                 root = ET.fromstring(body[1:].decode("utf-8", "replace"))
                 result.joints = [j.get("name", "") for j in root.iter("joint")]
                 result.has_flange = any(link.get("name") == "link8" for link in root.iter("link"))
+                result.limits = _joint_limits(root)
             except ET.ParseError:
                 raise HandshakeError("model", f"the robot at {address} sent a model that is not valid "
                                      "URDF") from None
@@ -151,3 +154,20 @@ def probe(address: str, timeout: float = 2.0, model: bool = True) -> ProbeResult
     finally:
         tcp.close()
         udp.close()
+
+
+def _joint_limits(root: ET.Element) -> dict[str, list[float]] | None:
+    """q_min, q_max, dq_max of ``joint1`` ... ``joint7`` from their ``<limit>`` tags (None
+    when one is missing or not a number)."""
+    rows = {}
+    for joint in root.iter("joint"):
+        lim = joint.find("limit")
+        if lim is not None and joint.get("name") in {f"joint{i}" for i in range(1, 8)}:
+            try:
+                rows[joint.get("name")] = [float(lim.attrib[k]) for k in ("lower", "upper", "velocity")]
+            except (KeyError, ValueError):
+                return None
+    if len(rows) != 7:
+        return None
+    table = [rows[f"joint{i}"] for i in range(1, 8)]
+    return {"q_min": [r[0] for r in table], "q_max": [r[1] for r in table], "dq_max": [r[2] for r in table]}

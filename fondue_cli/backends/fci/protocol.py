@@ -30,6 +30,21 @@ VERSION = 10
 COMMAND_PORT = 1337
 #: The libfranka version this layout was written for and checked against.
 LIBFRANKA_VERSION = "0.21.3"
+#: The robot system versions and libfranka versions of each robot server (protocol) version,
+#: from libfranka's compatibility table (docs/compatibility_with_images.rst of libfranka 0.21):
+#: libfranka 0.21 speaks v10 only, i.e. an FR3 with robot system 5.9.0 or newer. The Panda
+#: (Franka Emika Robot, FER) ends with system 4.2.x (server v5, libfranka 0.9.x); systems from
+#: 5.2.0 are the FR3's (Franka's FCI compatibility page: ">= 5.2.0 (FR3)").
+SERVER_VERSIONS = {
+    10: "robot system >= 5.9.0 (FR3), libfranka >= 0.18.0",
+    9: "robot system >= 5.7.2 < 5.9.0 (FR3), libfranka >= 0.15.0 < 0.18.0",
+    8: "robot system >= 5.7.0 < 5.7.2 (FR3), libfranka >= 0.14.1 < 0.15.0",
+    7: "robot system >= 5.5.0 < 5.7.0 (FR3), libfranka >= 0.13.3 < 0.14.1",
+    6: "robot system >= 5.2.0 < 5.5.0 (FR3), libfranka >= 0.10.0 < 0.13.3",
+    5: "robot system >= 4.2.1 < 5.2.0 (Panda/FER), libfranka >= 0.9.1 < 0.10.0",
+    4: "robot system >= 4.0.0 < 4.2.1 (Panda/FER), libfranka >= 0.8.0 < 0.9.1",
+    3: "robot system >= 1.3.0 < 4.0.0 (Panda/FER), libfranka >= 0.5.0 < 0.8.0",
+}
 
 
 class Command(enum.IntEnum):

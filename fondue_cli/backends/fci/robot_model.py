@@ -10,8 +10,11 @@ on the flange (``m_ee``, ``F_x_Cee``, ``I_ee``), and libfranka adds it to the la
 :func:`fci_urdf` rewrites example-robot-data's Panda (the URDF of :mod:`fondue_cli.robot.panda`)
 that way: ``panda_linkN``/``panda_jointN`` renamed, hand and fingers removed, visuals and
 collision meshes dropped (a model only), and each joint given position-based velocity limits
-with no offset and the Panda's acceleration limit as deceleration (the speed from which the
-joint can still stop before its limit). :func:`end_effector_load` is the hand with both
+with no offset and the robot's acceleration limit as deceleration (the speed from which the
+joint can still stop before its limit). ``fci_urdf("fr3")`` is the same arm with the FR3's
+joint limits in its ``<limit>`` tags (Franka's FR3 has the Panda's kinematic chain; fondue
+gives it the Panda's inertias too): the robot model a client can tell the robots apart by
+(:func:`fondue_cli.robot.model.identify`). :func:`end_effector_load` is the hand with both
 fingers at fondue's locked opening, computed from fondue's Pinocchio model, so that
 libfranka's model of the robot and fondue's :class:`~fondue_cli.robot.model.PandaModel`
 are the same robot (the tests compare their gravity and mass matrices).
@@ -27,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from fondue_cli.robot import panda
-from fondue_cli.robot.model import build_arm_model
+from fondue_cli.robot.model import build_arm_model, limits_of
 
 #: libfranka's name of the flange frame (``franka::RobotModel::kLastLinkName``).
 FLANGE = "link8"
@@ -55,13 +58,14 @@ def _arm_name(name: str) -> str:
     return name[len("panda_"):] if name.startswith("panda_") else name
 
 
-@functools.lru_cache(maxsize=1)
-def fci_urdf() -> str:
-    """The URDF that GetRobotModel returns (see the module docstring)."""
+@functools.lru_cache(maxsize=2)
+def fci_urdf(robot: str = "panda") -> str:
+    """The URDF that GetRobotModel returns for ``robot`` (panda or fr3; module docstring)."""
+    lim = limits_of(robot)
     root = ET.parse(panda.urdf_path()).getroot()
     keep_links = {f"panda_link{i}" for i in range(9)}
     keep_joints = {f"panda_joint{i}" for i in range(1, 9)}
-    out = ET.Element("robot", name="panda")
+    out = ET.Element("robot", name=robot)
     out.append(ET.Comment(
         f" fondue FCI emulator: the arm of example-robot-data {panda.package_version()} "
         "(Gaz et al. 2019 inertias); the hand is the end-effector load of the robot state "))
@@ -72,7 +76,8 @@ def fci_urdf() -> str:
         inertial = link.find("inertial")
         if inertial is not None:
             new.append(inertial)
-    ddq = dict(zip(panda.JOINT_NAMES, panda.DDQ_MAX))
+    ddq = dict(zip(panda.JOINT_NAMES, lim.ddq_max))
+    index = {name: i for i, name in enumerate(panda.JOINT_NAMES)}
     for joint in root.findall("joint"):
         name = joint.get("name")
         if name not in keep_joints:
@@ -85,6 +90,12 @@ def fci_urdf() -> str:
             el = ET.fromstring(ET.tostring(el))
             if tag in ("parent", "child"):
                 el.set("link", _arm_name(el.attrib["link"]))
+            if tag == "limit" and name in index:  # the robot's range and speed
+                i = index[name]
+                el.set("lower", repr(float(lim.q_min[i])))
+                el.set("upper", repr(float(lim.q_max[i])))
+                el.set("velocity", repr(float(lim.dq_max[i])))
+                el.set("effort", repr(float(lim.tau_max[i])))
             new.append(el)
         if name in ddq:
             ET.SubElement(new, "position_based_velocity_limits", velocity_offset="0.0",

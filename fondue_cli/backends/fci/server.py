@@ -171,7 +171,7 @@ class FCIServer:
         self.running = False
         #: if a list: every message received, as ("udp", size) or ("tcp", command, payload size)
         self.trace: list | None = None
-        self._urdf = fci_urdf().encode()
+        self._urdfs = [fci_urdf(arm.spec.robot).encode() for arm in world.arms]  # Panda or FR3
         try:
             for i, addr in enumerate(addresses):
                 lst = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -489,7 +489,7 @@ class FCIServer:
             link.client_udp = (link.peer, port)
             self._reply(link, cmd, cid, P.CONNECT_RESPONSE.pack(P.ConnectStatus.SUCCESS, P.VERSION))
         elif cmd == C.GET_ROBOT_MODEL:
-            self._reply(link, cmd, cid, bytes([0]) + self._urdf)
+            self._reply(link, cmd, cid, bytes([0]) + self._urdfs[link.index])
         elif cmd == C.MOVE:
             self._move(link, body, cid, payload)
         elif cmd == C.STOP_MOVE:
