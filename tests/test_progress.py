@@ -109,3 +109,20 @@ steps:
     rounds = [ln for ln in out.splitlines() if "round" in ln]
     assert rounds[-1].startswith("    open and close: [####################] 100 %, round 3/3")
     assert not any("gripper 2.0" in ln for ln in out.splitlines() if not ln.startswith("  ok"))
+
+
+def test_the_final_report_summarises_a_repeat_by_sub_step():
+    from fondue_cli.recipe.report import step_lines
+
+    def row(path, name, ok=True, d=1.0, reason=None):
+        return {"path": path, "name": name, "ok": ok, "duration_s": d, "attempts": 1, "reason": reason}
+
+    steps = [row("23", "spatula into the pot", d=4.0)]
+    steps += [row(f"24.{j}", f"move 24.{j}", d=1.1) for _ in range(30) for j in range(4)]
+    steps += [row("24.2", "move 24.2", ok=False, reason="a collision"), row("24", "stir", ok=False, d=140.0)]
+    lines = step_lines(steps)
+    assert lines[0].split() == ["ok", "23", "spatula", "into", "the", "pot", "4.0", "s"]
+    assert [ln.split()[1] for ln in lines[1:5]] == ["24.0", "24.1", "24.2", "24.3"]
+    assert lines[1].endswith("33.0 s (30 times)")
+    assert lines[5].startswith("  FAIL  24.2  move 24.2") and "a collision" in lines[5]
+    assert lines[6].startswith("  FAIL    24  stir") and len(lines) == 7

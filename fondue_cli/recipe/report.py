@@ -87,15 +87,39 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
     }
 
 
-def format_recipe_summary(report: dict[str, Any]) -> str:
-    lines = [f"recipe '{report['task']}': {'done' if report['ok'] else 'STOPPED'} — "
-             f"{report['duration_s']:.1f} s simulated ({report['tracked_motion_s']:.1f} s of motion) "
-             f"in {report['wall_s']:.1f} s"]
-    for s in report["steps"]:
+def step_lines(steps: list[dict[str, Any]]) -> list[str]:
+    """One line per step; a repeat's sub-steps that succeeded once per round are summarised,
+    one line per sub-step with its rounds and total time (``(30 times)``), before the repeat's
+    own line; a failed one keeps its own line and reason."""
+    lines: list[str] = []
+    rounds: dict[str, list] = {}  # sub-step path -> [name, times, total s], in first-seen order
+
+    def flush() -> None:
+        for path, (name, n, total) in rounds.items():
+            times = f" ({n} times)" if n > 1 else ""
+            lines.append(f"  ok   {path:>5}  {name:<45} {total:8.1f} s{times}")
+        rounds.clear()
+
+    for s in steps:
+        if "." in s["path"] and s["ok"] and s["attempts"] == 1:
+            row = rounds.setdefault(s["path"], [s["name"], 0, 0.0])
+            row[1] += 1
+            row[2] += s["duration_s"]
+            continue
+        flush()  # the rounds so far, then this row: the order stays the run's
         mark = "ok  " if s["ok"] else "FAIL"
         retry = f" (attempt {s['attempts']})" if s["attempts"] > 1 else ""
         lines.append(f"  {mark} {s['path']:>5}  {s['name']:<45} {s['duration_s']:8.1f} s{retry}"
                      + (f"\n         {s['reason']}" if s["reason"] and not s["ok"] else ""))
+    flush()
+    return lines
+
+
+def format_recipe_summary(report: dict[str, Any]) -> str:
+    lines = [f"recipe '{report['task']}': {'done' if report['ok'] else 'STOPPED'} — "
+             f"{report['duration_s']:.1f} s simulated ({report['tracked_motion_s']:.1f} s of motion) "
+             f"in {report['wall_s']:.1f} s"]
+    lines += step_lines(report["steps"])
     for name, a in report["arms"].items():
         pe, oe = a["position_error_m"], a["orientation_error_rad"]
         if pe["max"] is not None:
