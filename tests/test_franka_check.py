@@ -144,3 +144,23 @@ def test_check_says_which_robot_it_found(run_cli, tmp_path, model):
     # joint 6 at READY_Q = pi/2: 1.588 rad above the Panda's -0.0175, 1.026 above the FR3's 0.5445
     margin6 = report["robots"][0]["joint_margins_rad"][5]
     assert margin6 == pytest.approx({"panda": 1.5883, "fr3": 1.0263}[model], abs=2e-3)
+
+
+def test_a_run_refuses_a_robot_that_is_not_the_tasks_and_runs_an_fr3_task_on_an_fr3(run_cli, tmp_path):
+    need_pylibfranka()
+    from fondue_cli.backends.fci.testing import Emulator
+
+    with Emulator(["--robot-model", "fr3"]) as emu:
+        res = run_cli("run", REACH, "--backend", "franka", "--robot", f"right={emu.addresses[0]}")
+    assert res.code == 1 and "Traceback" not in res.err
+    assert "the robot is an FR3 (its URDF's joint limits), the task's arm is robot: panda" in res.err
+    assert "write robot: fr3 on arm 'right'" in res.err
+    fr3 = tmp_path / "reach-fr3.yaml"
+    fr3.write_text((TASKS / "reach.yaml").read_text().replace("robot: panda", "robot: fr3"))
+    report = tmp_path / "run.json"
+    with Emulator(["--task", str(fr3)]) as emu:  # the task's robot: fr3
+        res = run_cli("run", str(fr3), "--backend", "franka", "--robot", f"right={emu.addresses[0]}",
+                      "--report", str(report))
+    assert res.code == 0, res.err
+    run = json.loads(report.read_text())
+    assert run["ok"] is True and run["stopped"] is False

@@ -50,11 +50,11 @@ import numpy as np
 import pinocchio as pin
 
 from fondue_cli.errors import FondueError
-from fondue_cli.robot.model import PandaModel
+from fondue_cli.robot.model import PandaModel, identify
 
 from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
 from .fci.client import HandshakeError, probe
-from .fci.protocol import VERSION
+from .fci.protocol import SERVER_VERSIONS, VERSION
 from .fci.watchdog import Watchdog
 from .franka_fault import RobotFault, one_line, reflex_errors, robot_fault
 from .franka_limits import CommandLimits
@@ -170,11 +170,21 @@ class FrankaBackend:
                 raise FondueError(f"{who}: {e.message}", exit_code=1) from None
             a.server_version = p.server_version
             if not p.compatible:
+                theirs = SERVER_VERSIONS.get(p.server_version, "not in libfranka's compatibility table")
                 raise FondueError(
-                    f"{who}: the robot speaks FCI protocol version {p.server_version}, this "
-                    f"pylibfranka {fr.__version__} speaks {VERSION}: install the libfranka version "
-                    "that matches the robot's system version (Franka's compatibility table), or "
-                    "update the robot", exit_code=1)
+                    f"{who}: the robot speaks FCI protocol version {p.server_version} ({theirs}); "
+                    f"pylibfranka {fr.__version__} speaks {VERSION} only ({SERVER_VERSIONS[VERSION]}): "
+                    "update the robot's system in Desk; fondue pins this pylibfranka (docs/franka.md, "
+                    "'Which robots')", exit_code=1)
+            found = identify(p.limits["q_min"], p.limits["q_max"], p.limits["dq_max"]) if p.limits else None
+            if found is not None and found != a.model.robot:
+                raise FondueError(
+                    f"{who}: the robot is {'an FR3' if found == 'fr3' else 'a Panda'} (its URDF's joint limits), "
+                    f"the task's arm is robot: {a.model.robot}: write robot: {found} on arm '{a.name}' in the "
+                    "task, so that fondue keeps the robot's own limits", exit_code=1)
+            if found is None:
+                self._log(f"{who}: warning: its URDF's joint limits are neither a Panda's nor an FR3's; "
+                          f"fondue keeps the {a.model.robot}'s")
             a.slot = self._wd.slot(who)
             before = set(tcp_fds(a.address))
             self._wd.arm(a.slot, TIMEOUT_CONNECT)
