@@ -73,3 +73,15 @@ def test_robot_fr3_flows_into_the_plan_and_the_run(tmp_path):
         assert (np.abs(path.table[1]) <= 0.3 * FR3_LIMITS.dq_max + 1e-12).all()
         result = run.run()
     assert result.outcome.exit_code == 0, result.outcome.reason
+
+
+def test_a_posture_outside_the_fr3_range_is_refused_for_an_fr3_arm(tmp_path, run_cli):
+    """The Panda's joint 6 goes down to -0.0175 rad, the FR3's to 0.5445: a posture at 0.3 is
+    a Panda's but no FR3's."""
+    text = TASK + "tracking: {posture: [0.0, -0.785, 0.0, -2.356, 0.0, 0.3, 0.785]}\n"
+    for robot, code in (("panda", 0), ("fr3", 2)):
+        path = tmp_path / f"{robot}.yaml"
+        path.write_text(text.replace("ROBOT", robot))
+        res = run_cli("validate", "--no-plan", str(path))
+        assert res.code == code, res.err
+    assert "joint 6 outside the FR3's joint range" in res.err and "0.5445" in res.err

@@ -20,6 +20,7 @@ import numpy as np
 
 from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.robot import panda
+from fondue_cli.robot.model import limits_of
 from fondue_cli.task import model as m
 from fondue_cli.task.constraints import ConstraintReader
 from fondue_cli.task.poses import read_contacts, read_objects, read_orientation, read_pose
@@ -88,6 +89,7 @@ class _TaskBuilder:
         self.arm_names: list[str] = []
         self.arms: dict[str, m.Arm] = {}  # the arms and constraints that could be read
         self.constraints: list[m.Constraint] = []
+        self.robots: list[str] = ["panda"]  # the arms' robots: the posture must be in each one's range
 
     # -- top level -------------------------------------------------------------------------
 
@@ -129,6 +131,8 @@ class _TaskBuilder:
         constraints = self.constraints = reader.read(top.get("constraints"), arms, system)
         if arms is not None:
             reader.check_ends(arms, constraints)
+        if arms:
+            self.robots = sorted({a.robot for a in arms.values()})
         tracking = self._tracking(top.get("tracking"))
         allowed = read_contacts(r, top.get("allow_contact"), self.objects, self.arm_names) \
             if "allow_contact" in top else ()
@@ -342,15 +346,19 @@ class _TaskBuilder:
         posture = d.posture
         if "posture" in tm:
             posture = r.vector(tm.get("posture"), "tracking.posture", 7, unit="rad")
-            if posture is not None:
+            wanted = posture if posture is not None else np.asarray(panda.READY_Q)
+            for robot in self.robots:
+                lim = limits_of(robot)  # every arm's robot (panda, fr3) must have the posture in range
                 outside = [i + 1 for i in range(7)
-                           if not panda.Q_MIN[i] <= posture[i] <= panda.Q_MAX[i]]
+                           if not lim.q_min[i] <= wanted[i] <= lim.q_max[i]]
                 if outside:
+                    who = "Panda" if robot == "panda" else "FR3"
                     r.error(f"tracking.posture: joint{'s' if len(outside) > 1 else ''} "
-                            f"{', '.join(map(str, outside))} outside the Panda's joint range",
-                            tm.get("posture"), "q_min = " + str(panda.Q_MIN.tolist()) + ", q_max = "
-                            + str(panda.Q_MAX.tolist()) + " rad")
+                            f"{', '.join(map(str, outside))} outside the {who}'s joint range",
+                            tm.get("posture"), "q_min = " + str(lim.q_min.tolist()) + ", q_max = "
+                            + str(lim.q_max.tolist()) + " rad")
                     posture = None
+                    break
             if posture is None:
                 return None
         if (controller is None or priority is None or horizon is None or pe is None or oe is None
