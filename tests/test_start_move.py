@@ -79,3 +79,22 @@ def test_sampling_between_control_periods_interpolates_the_table():
     np.testing.assert_allclose(mid, 0.5 * (a + b), atol=1e-12)
     np.testing.assert_array_equal(a[0], path.table[0][100])
     assert JointPath(np.ones(7), np.ones(7), lim).duration == 0.0
+
+
+def test_a_move_of_rounding_noise_or_next_to_nothing_does_not_fail():
+    """A settled arm is 1e-14 rad from a reused plan's start (the perturbed fondue kitchen):
+    ruckig's time synchronisation raised on it ("error in step 2"); such a move is none, and
+    tiny ones fall back to unsynchronised joints, still within the limits."""
+    lim = PANDA_LIMITS
+    q0 = np.array([-0.1261793139622644, 0.4364525107750317, -0.3216445844157665, -2.083236887688615,
+                   0.2215760240909689, 2.487982233766709, 1.759776058676872])
+    q1 = np.array([-0.1261793139622713, 0.4364525107750306, -0.3216445844157597, -2.083236887688615,
+                   0.2215760240909638, 2.487982233766708, 1.759776058676877])
+    dq0 = np.array([-7.4e-15, -9.0e-15, 1.6e-14, 2.4e-14, 1.0e-14, -1.9e-14, 5.8e-14])
+    assert JointPath(q0, q1, lim, F, dq0=dq0).duration == 0.0
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        s = 10.0 ** rng.uniform(-12, -2)
+        q1 = q0 + rng.normal(size=7) * s
+        path = JointPath(q0, q1, lim, F, dq0=rng.normal(size=7) * s * rng.uniform(0, 3))
+        assert np.abs(path.table[0][-1] - q1).max() < 1e-12 and (np.abs(path.table[1]) <= F * lim.dq_max + 1e-9).all()

@@ -11,8 +11,10 @@ Generation with Arbitrary Target States") from the arm's current state (q₀, q�
 arm may be moving) to q₁ at rest: the shortest T with |q̇ⱼ| ≤ f·q̇ⱼ,max, |q̈ⱼ| ≤ f·q̈ⱼ,max,
 |q⃛ⱼ| ≤ f·q⃛ⱼ,max for every joint j and all t (f = ``fraction`` of the robot's limits; an arm
 already faster than that is first braked within them), all joints synchronised to arrive
-together. It is computed once, sampled at the control period into a table before the move
-(ruckig's ``Trajectory.at_time``), and read in the control cycle by index.
+together (each on its own profile if ruckig's synchronisation fails, which it can for a joint
+with next to nothing to do; a move of rounding noise, |Δq|, |q̇₀| < 1e-9, is no move). It
+is computed once, sampled at the control period into a table before the move (ruckig's
+``Trajectory.at_time``), and read in the control cycle by index.
 :func:`minimum_jerk_duration` is the duration of the minimum-jerk path fondue used before,
 ``q(s) = q₀ + (q₁ − q₀)(10s³ − 15s⁴ + 6s⁵)`` (peak |q̇| = 1.875 Δq/T, |q̈| = 5.774 Δq/T²,
 |q⃛| = 60 Δq/T³), for comparison (benchmarks/start_move.py).
@@ -131,21 +133,15 @@ class JointPath:
         ddq0 = np.zeros(n) if ddq0 is None else np.asarray(ddq0, float)
         self.limits = (fraction * np.asarray(limits.dq_max), fraction * np.asarray(limits.ddq_max),
                        fraction * np.asarray(limits.dddq_max))
-        if np.abs(self.q1 - self.q0).max() < 1e-12 and not dq0.any() and not ddq0.any():
+        # rounding noise (a settled arm: |Δq|, |q̇| ~ 1e-14) is no move: ruckig's time
+        # synchronisation can fail on it ("error in step 2"), and there is nothing to do
+        noise = np.abs(self.q1 - self.q0).max() < 1e-9 and np.abs(dq0).max() < 1e-9 and not ddq0.any()
+        traj = None if noise and min_duration <= 0.0 else _ruckig(self.q0, dq0, ddq0, self.q1, self.limits,
+                                                                 min_duration)
+        if traj is None:
             self.duration = 0.0
             self.table = (self.q1[None].copy(), np.zeros((1, n)), np.zeros((1, n)))
             return
-        inp = ruckig.InputParameter(n)
-        inp.current_position, inp.current_velocity, inp.current_acceleration = self.q0, dq0, ddq0
-        inp.target_position, inp.target_velocity, inp.target_acceleration = self.q1, np.zeros(n), np.zeros(n)
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = self.limits
-        if min_duration > 0.0:
-            inp.minimum_duration = float(min_duration)
-        traj = ruckig.Trajectory(n)
-        result = ruckig.Ruckig(n).calculate(inp, traj)
-        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-            raise ValueError(f"ruckig cannot compute the move to the start ({result}): "
-                             f"q0 {self.q0.tolist()}, dq0 {dq0.tolist()}, q1 {self.q1.tolist()}")
         self.duration = float(traj.duration)
         steps = int(math.ceil(self.duration / self.dt - 1e-9))
         q, dq, ddq = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
@@ -173,6 +169,34 @@ class JointPath:
             np.subtract(tab[k + 1], tab[k], out=out)
             out *= w
             out += tab[k]
+
+
+def _ruckig(q0, dq0, ddq0, q1, limits, min_duration: float):
+    """ruckig's trajectory from (q0, q̇0, q̈0) to q1 at rest within ``limits`` (v, a, j),
+    the joints synchronised to arrive together; if ruckig's synchronisation fails (a joint
+    with almost nothing to do: it then raises, or returns an error), each joint on its own
+    time-optimal profile (``Synchronization.No``: still within the limits, ending at rest)."""
+    n = len(q0)
+    last = None
+    for sync in (ruckig.Synchronization.Time, ruckig.Synchronization.No):
+        inp = ruckig.InputParameter(n)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = q0, dq0, ddq0
+        inp.target_position, inp.target_velocity, inp.target_acceleration = q1, np.zeros(n), np.zeros(n)
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = limits
+        inp.synchronization = sync
+        if min_duration > 0.0:
+            inp.minimum_duration = float(min_duration)
+        traj = ruckig.Trajectory(n)
+        try:
+            result = ruckig.Ruckig(n).calculate(inp, traj)
+        except ruckig.RuckigError as err:  # raised rather than returned by some failures
+            last = str(err).strip().splitlines()[0]
+            continue
+        if result in (ruckig.Result.Working, ruckig.Result.Finished):
+            return traj
+        last = str(result)
+    raise ValueError(f"ruckig cannot compute the move to the start ({last}): q0 {list(q0)}, "
+                     f"dq0 {list(dq0)}, q1 {list(q1)}")
 
 
 class JointPathTracker:
