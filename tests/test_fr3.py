@@ -73,6 +73,11 @@ def test_robot_fr3_flows_into_the_plan_and_the_run(tmp_path):
         assert (np.abs(path.table[1]) <= 0.3 * FR3_LIMITS.dq_max + 1e-12).all()
         result = run.run()
     assert result.outcome.exit_code == 0, result.outcome.reason
+    from fondue_cli.run.report import arm_figures
+
+    dq = result.record.arms["right"].arrays()["dq"]  # torque control (osc): the measured speeds
+    assert arm_figures(result)["right"]["peak_joint_velocity_fraction"] == \
+        pytest.approx(float(np.max(np.abs(dq) / FR3_LIMITS.dq_max)), rel=1e-12)
 
 
 def test_a_posture_outside_the_fr3_range_is_refused_for_an_fr3_arm(tmp_path, run_cli):

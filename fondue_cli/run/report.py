@@ -21,7 +21,7 @@ import numpy as np
 
 from fondue_cli.backends.base import BackendFault
 from fondue_cli.logs.record import TRACK
-from fondue_cli.robot import panda
+from fondue_cli.robot.model import limits_of
 
 from .outcome import RunResult
 
@@ -61,8 +61,10 @@ def stats(x: np.ndarray, keys: tuple[str, ...]) -> dict[str, float | None]:
 def arm_figures(result: RunResult) -> dict[str, dict[str, Any]]:
     """Per arm: position / orientation error statistics and peak limit fractions."""
     out = {}
-    tau_max, dq_max = np.asarray(panda.TAU_MAX), np.asarray(panda.DQ_MAX)
     for name, rec in result.record.arms.items():
+        arm = result.task.arms.get(name)
+        lim = limits_of(arm.robot if arm is not None else "panda")  # the arm's robot's (panda, fr3)
+        tau_max, dq_max = np.asarray(lim.tau_max), np.asarray(lim.dq_max)
         a = rec.arrays()
         track = a["phase"] == TRACK
         torque_mode = rec.mode == 0
