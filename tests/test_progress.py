@@ -126,3 +126,24 @@ def test_the_final_report_summarises_a_repeat_by_sub_step():
     assert lines[1].endswith("33.0 s (30 times)")
     assert lines[5].startswith("  FAIL  24.2  move 24.2") and "a collision" in lines[5]
     assert lines[6].startswith("  FAIL    24  stir") and len(lines) == 7
+
+
+def test_fondue_sweep_prints_a_line_per_run_with_the_successes_and_the_time_left(tmp_path, run_cli):
+    path = tmp_path / "short.yaml"
+    path.write_text(f"""fondue: 1
+recipe: short
+parameters: {{persons: 2}}
+scene: {SCENE}
+steps:
+  - name: warm a little
+    wait: {{until: "pot_temperature >= 22", timeout: 600}}
+""")
+    res = run_cli("sweep", str(path), "--perturb", "2")
+    assert res.code == 0, res.err
+    lines = res.out.splitlines()
+    assert lines[0].startswith("run 1/2 seed 0: ") and lines[2].startswith("run 2/2 seed 1: ")
+    assert lines[1].startswith("ok   seed 0: ") and "[1 of 1 ok, elapsed 0:0" in lines[1] and "left]" in lines[1]
+    assert lines[3].startswith("ok   seed 1: ") and "[2 of 2 ok, elapsed " in lines[3]
+    assert lines[3].endswith(", ~0:00 left]")  # nothing left after the last run
+    assert lines[4] == "success rate 100 % (2 of 2)"
+    assert "\r" not in res.out
