@@ -131,7 +131,7 @@ def check(arms: list[Arm], out: dict[str, JointTrajectory], samples, clearance, 
                 kind = "acceleration" if what == "accelerate" else "jerk"
                 raise JointPlanError(kind, a.name, t,
                                      f"arm '{a.name}': joint {j + 1} would {what} at {frac * 100:.0f} % of the "
-                                     f"{a.model.robot}'s {kind} limit at t = {t:.3f} s",
+                                     f"{'FR3' if a.model.robot == 'fr3' else 'Panda'}'s {kind} limit at t = {t:.3f} s",
                                      {"joint": j + 1})
         sv, t = jt.min_singular_value
         if sv < SINGULAR:
