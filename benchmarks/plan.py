@@ -84,7 +84,7 @@ def recipe_wall(rev: str, runs: int = 1) -> None:
         for _ in range(runs):
             for name, tree in (("now", ROOT), (rev, old)):
                 report = tmp / f"{name}.json"
-                env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1"}
+                env = {**os.environ, "PYTHONPATH": str(tree)}  # fondue_cli sets its BLAS threads itself
                 subprocess.run([sys.executable, "-m", "fondue_cli", "run", "tasks/fondue.yaml", "--report",
                                 str(report)], check=True, cwd=tree, env=env, stdout=subprocess.DEVNULL)
                 rep = json.loads(report.read_text())
