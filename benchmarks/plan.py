@@ -102,11 +102,16 @@ def recipe_wall(rev: str, runs: int = 1) -> None:
 
 
 def whole_arm() -> None:
-    """The whole-arm stage of the 5 s bimanual plan (10 ms knots): the joints (roll-out, SQP,
-    every sample), the collision check of its 5,001 samples, against the hands' QP alone."""
+    """The whole-arm stage of the 5 s bimanual plan (10 ms knots, the hands 30 cm apart at the
+    meet): the joints (roll-out, SQP, every sample), the collision check of its 5,001 samples,
+    against the hands' QP alone."""
     from fondue_cli.planning.clearance import SceneClearance, scene_model
 
-    task = load_task_text((ROOT / "benchmarks" / "bimanual.yaml").read_text(), "bimanual.yaml")
+    # the hands 30 cm apart at the meet instead of 10: the Panda hand is 20 cm wide across its
+    # fingers, and with its own bodies planned two hands 10 cm apart would touch (refused)
+    text = (ROOT / "benchmarks" / "bimanual.yaml").read_text().replace("offset: [0.0, 0.10, 0.0]",
+                                                                        "offset: [0.0, 0.30, 0.0]")
+    task = load_task_text(text, "bimanual.yaml")
     plan_task(task)  # warm up
     t0 = time.perf_counter()
     hands = plan_task(task, joints=False)
