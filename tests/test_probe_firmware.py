@@ -68,7 +68,8 @@ def sim(firmware: Build) -> Iterator[SimProbe]:
 
 @pytest.fixture
 def probe(sim: SimProbe) -> Iterator[Probe]:
-    with Probe(sim.port, timeout=1.0) as p:
+    """The driver on the simulator's port, its timeouts in the simulated Nano's time."""
+    with Probe(sim.port, timeout=1.0, clock=sim.clock) as p:
         yield p
 
 
@@ -148,7 +149,7 @@ def test_identity(probe: Probe) -> None:
 def test_three_wire_60_hz_build(cache_home: Path) -> None:
     options = FirmwareOptions(wires=3, filter_hz=60)
     with SimProbe(_build(options, cache_home), temperature=73.0) as sim, \
-            Probe(sim.port) as probe:
+            Probe(sim.port, clock=sim.clock) as probe:
         ident = probe.identify()
         assert (ident.wires, ident.filter_hz) == (3, 60)
         assert probe.read().celsius == pytest.approx(73.0, abs=0.05)
@@ -221,7 +222,7 @@ def test_garbage_and_long_lines_do_not_break_the_next_get(sim: SimProbe) -> None
         assert _ask(ser, b"fetch\n") == "ERR LINE UNKNOWN FETCH"
         assert _celsius(_ask(ser, b"  get \r\n")) == pytest.approx(20.0, abs=0.05)
         ser.write(b"GARBAGE WITHOUT NEWLINE")  # left in the firmware's line buffer
-    with Probe(sim.port) as probe:  # which the driver clears when it opens the port
+    with Probe(sim.port, clock=sim.clock) as probe:  # which the driver clears when it opens the port
         assert probe.read().celsius == pytest.approx(20.0, abs=0.05)
 
 
@@ -231,7 +232,7 @@ def test_burst_of_requests_is_answered_one_at_a_time(sim: SimProbe) -> None:
         ser.write(b"GET\n" * 8)
         answers = [ser.readline().decode().strip() for _ in range(8)]
     assert [round(_celsius(a)) for a in answers] == [20] * 8, answers
-    with Probe(sim.port) as probe:  # 4 threads sharing one driver
+    with Probe(sim.port, clock=sim.clock) as probe:  # 4 threads sharing one driver
         readings: list[float] = []
 
         def worker() -> None:
@@ -257,6 +258,46 @@ def test_a_hung_probe_times_out_then_recovers(sim: SimProbe, probe: Probe) -> No
     assert "send ID" in message
     sim.resume()
     assert probe.read().celsius == pytest.approx(20.0, abs=0.05)
+
+
+def _stopped_for(pid: int, seconds: float) -> threading.Timer:
+    """SIGSTOP the process now and SIGCONT it ``seconds`` later: a machine so loaded that
+    it gives the simulator no CPU at all for that long."""
+    os.kill(pid, signal.SIGSTOP)
+    timer = threading.Timer(seconds, os.kill, (pid, signal.SIGCONT))
+    timer.start()
+    return timer
+
+
+def test_a_starved_simulator_is_waited_for_in_its_own_time(firmware: Build) -> None:
+    """The boot wait (``boot_timeout``) is measured on the simulated Nano's clock: a harness
+    that gets no CPU for 1.5 s is not timed out by a 1 s boot wait, as it is on the wall
+    clock, where a loaded machine would fail a firmware that did nothing wrong."""
+    with SimProbe(firmware, temperature=73.0) as sim:
+        timer = _stopped_for(sim.pid, 1.5)
+        with pytest.raises(ProbeTimeout, match=r"no answer to ID .* within 1\.0 s of opening"):
+            Probe(sim.port, boot_timeout=1.0, retries=0).open()  # the wall clock
+        timer.join()
+        timer = _stopped_for(sim.pid, 1.5)
+        try:
+            with Probe(sim.port, boot_timeout=1.0, retries=0, clock=sim.clock) as probe:
+                assert probe.identity is not None and probe.identity.name == "fondue-temp"
+                assert probe.read().celsius == pytest.approx(73.0, abs=0.05)
+        finally:
+            timer.join()
+    assert not sim.violations and sim.returncode == 0
+
+
+def test_a_hung_nano_still_times_out_on_its_own_clock(sim: SimProbe) -> None:
+    """A firmware that never answers is not hidden by the simulated clock: a paused MCU
+    (its cycles stand still) counts its pause in wall time, as a hung Nano's host does."""
+    sim.pause()
+    probe = Probe(sim.port, boot_timeout=0.5, retries=0, clock=sim.clock)
+    with pytest.raises(ProbeTimeout, match=r"no answer to ID .* within 0\.5 s of opening"):
+        probe.open()
+    sim.resume()
+    with probe:
+        assert probe.read().celsius == pytest.approx(20.0, abs=0.05)
 
 
 def test_killed_mid_read_is_a_clear_error_then_the_port_comes_back(

@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from fondue_cli.sensors.probe import Probe
 from fondue_cli.sensors.thermal import PotThermalModel
 
@@ -33,8 +35,8 @@ class ModelThermometer:
 class SerialThermometer:
     name = "serial"
 
-    def __init__(self, port: str) -> None:
-        self.probe = Probe(port)
+    def __init__(self, port: str, clock: Callable[[], float] | None = None) -> None:
+        self.probe = Probe(port) if clock is None else Probe(port, clock=clock)
         self.probe.open()
         self.reads = 0
 
@@ -57,7 +59,7 @@ class FirmwareThermometer(SerialThermometer):
         self.pot = pot
         self.sim = SimProbe(build(), temperature=pot.temperature)
         try:
-            super().__init__(self.sim.port)
+            super().__init__(self.sim.port, clock=self.sim.clock)  # timeouts in the Nano's time
         except BaseException:
             self.sim.kill()
             raise

@@ -20,6 +20,7 @@ import os
 import re
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -145,12 +146,20 @@ class Probe:
     wait for the firmware after opening the port (a Nano restarts when its port opens).
     A reading more than ``max_step_c + max_rate_c_per_s * dt`` away from the previous
     plausible one is flagged: a stainless PT1000 in a fondue cannot move faster.
+
+    ``clock`` is what ``timeout`` and ``boot_timeout`` are measured on, in seconds: the
+    wall clock (:func:`time.monotonic`) for a real Nano; a simulated one passes its own
+    clock (:meth:`fondue_cli.sensors.simprobe.SimProbe.clock`, the simulated CPU's cycles
+    / 16 MHz), so that a deadline t_0 + T means T seconds of the firmware's time however
+    slowly a loaded machine simulates it, and a firmware that does not answer is still
+    timed out after T of its own seconds.
     """
 
     def __init__(self, port: str, *, timeout: float = 1.0, retries: int = 2,
                  boot_timeout: float = 3.0, max_step_c: float = 5.0,
-                 max_rate_c_per_s: float = 10.0):
+                 max_rate_c_per_s: float = 10.0, clock: Callable[[], float] = time.monotonic):
         self.port = port
+        self.clock = clock
         self.timeout = timeout
         self.retries = retries
         self.boot_timeout = boot_timeout
@@ -259,7 +268,7 @@ class Probe:
             raise self._timeout(command, timeout) from None
         except (serial.SerialException, OSError) as err:
             raise self._gone(err) from None
-        deadline = time.monotonic() + timeout
+        deadline = self.clock() + timeout
         while True:
             line = self._read_line(deadline)
             if line is None:
@@ -279,11 +288,11 @@ class Probe:
             # an answer to an earlier request that timed out: skip it
 
     def _read_line(self, deadline: float) -> str | None:
-        """The next whole line, or None at the deadline."""
+        """The next whole line, or None at the deadline (on :attr:`clock`)."""
         ser = self._serial
         assert ser is not None
         while b"\n" not in self._pending:
-            if time.monotonic() >= deadline:
+            if self.clock() >= deadline:
                 return None
             try:
                 chunk = ser.read(max(1, ser.in_waiting))
@@ -321,14 +330,14 @@ class Probe:
         except (serial.SerialException, OSError) as err:
             self._drop()
             raise self._gone(err) from None
-        deadline = time.monotonic() + self.boot_timeout
+        deadline = self.clock() + self.boot_timeout
         while True:  # ID until the firmware has booted and answers
             try:
-                line = self._exchange("ID", min(0.5, max(0.05, deadline - time.monotonic())))
+                line = self._exchange("ID", min(0.5, max(0.05, deadline - self.clock())))
                 self.identity = self._parse_identity(line)
                 return
             except (ProbeTimeout, ProbeGarbled) as err:
-                if time.monotonic() >= deadline:
+                if self.clock() >= deadline:
                     self._drop()
                     if isinstance(err, ProbeGarbled):
                         raise

@@ -24,6 +24,7 @@ import shutil
 import signal
 import subprocess
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -199,6 +200,8 @@ class SimProbe:
         self._lines: queue.Queue[str | None] = queue.Queue()
         self._stderr: collections.deque[str] = collections.deque(maxlen=40)
         self._command_lock = threading.Lock()
+        self._paused_s = 0.0                  # wall seconds spent paused, before this pause
+        self._paused_since: float | None = None
         self._proc = subprocess.Popen(
             [*args, str(build.elf)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True, bufsize=1, start_new_session=True)
@@ -238,9 +241,31 @@ class SimProbe:
     def pause(self) -> None:
         """Stop the simulated MCU (the pty stays open): a Nano that hangs."""
         self.command("pause")
+        if self._paused_since is None:
+            self._paused_since = time.monotonic()
 
     def resume(self) -> None:
         self.command("resume")
+        if self._paused_since is not None:
+            self._paused_s += time.monotonic() - self._paused_since
+            self._paused_since = None
+
+    def clock(self) -> float:
+        """The simulated Nano's time in seconds, for :class:`~fondue_cli.sensors.probe.Probe`'s
+        timeouts: t = cycles / 16 MHz (the harness's ``status``; 0 until the MCU starts, 50 ms
+        of wall time after the port is first opened) + the wall time it was paused.
+
+        The simulation runs about 3x faster than real time on an idle machine and slower
+        than it on a loaded one; a driver timing out on this clock waits for what the
+        firmware could do in that time, not for what the machine did. A paused Nano is
+        hung, and a hung Nano's time passes as its host's does: so the pauses count in
+        wall time, and a driver still times out against it. A harness that stops answering
+        raises :class:`SimError` within 5 s (:meth:`command`), so a driver never waits on a
+        clock that stands still.
+        """
+        t = float(self.status()["t"])
+        since = self._paused_since
+        return t + self._paused_s + (time.monotonic() - since if since is not None else 0.0)
 
     def status(self) -> dict[str, str]:
         """The harness's counters, e.g. ``conversions`` (1-shot conversions so far)."""
@@ -248,6 +273,11 @@ class SimProbe:
         return dict(word.split("=", 1) for word in words)
 
     # ---- lifetime --------------------------------------------------------------------
+
+    @property
+    def pid(self) -> int:
+        """The harness's process id (its own session: signals reach it alone)."""
+        return self._proc.pid
 
     @property
     def returncode(self) -> int | None:
