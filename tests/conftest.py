@@ -1,4 +1,6 @@
-"""Shared test helpers: run the CLI in-process and capture what a user would see."""
+"""Shared test helpers: run the CLI in-process and capture what a user would see; and how the
+suite is spread over pytest-xdist's two workers (pyproject's ``addopts = "-n 2 --dist
+loadfile"``): the slowest files first, so that the longest file does not start last."""
 
 from __future__ import annotations
 
@@ -54,3 +56,33 @@ def run_cli(capsys):
         return CliResult(code, captured.out, captured.err)
 
     return run
+
+
+#: The files that take longest (``python -m pytest -q -n 0 --durations=0``, their tests'
+#: setup + call summed; the README's Development section has the numbers), slowest first.
+#: ``--dist loadfile`` hands whole files to the two workers in collection order; with these
+#: first (longest processing time first), the rest fills in around them and the workers
+#: finish close together, instead of one worker starting the recipe's ~150 s file last.
+SLOWEST_FILES = ("test_recipe_run.py", "test_franka_backend.py", "test_sim_tasks.py",
+                 "test_fuzz.py", "test_whole_arm.py")
+
+
+def pytest_addoption(parser: pytest.Parser, pluginmanager: pytest.PytestPluginManager) -> None:
+    """Without pytest-xdist (``-p no:xdist``, or not installed) pyproject's ``--numprocesses=2
+    --dist=loadfile --no-loadscope-reorder`` are accepted and the suite runs in this one
+    process (pytest reserves ``-n`` for plugins: the addopts use the long names)."""
+    if pluginmanager.has_plugin("xdist"):
+        return
+    group = parser.getgroup("xdist", "without pytest-xdist: the suite runs in one process")
+    group.addoption("--numprocesses", dest="numprocesses", default=None,
+                    help="ignored without pytest-xdist (serial run)")
+    group.addoption("--dist", dest="dist", default="no",
+                    help="ignored without pytest-xdist (serial run)")
+    group.addoption("--no-loadscope-reorder", dest="loadscopereorder", action="store_false",
+                    help="ignored without pytest-xdist (serial run)")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The :data:`SLOWEST_FILES` first, in that order; every other test keeps its place."""
+    rank = {name: i for i, name in enumerate(SLOWEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable
