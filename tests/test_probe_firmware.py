@@ -300,6 +300,29 @@ def test_a_hung_nano_still_times_out_on_its_own_clock(sim: SimProbe) -> None:
         assert probe.read().celsius == pytest.approx(20.0, abs=0.05)
 
 
+def test_an_answer_in_time_counts_when_the_driver_reads_it_late(sim: SimProbe,
+                                                                probe: Probe) -> None:
+    """A loaded machine may leave the driver off the CPU past its deadline while the probe
+    answered in time: the answer in the port's buffer is read, not called a timeout. Here
+    the driver's first look at its clock after the GET comes 1.5 s of the Nano's time after
+    the request (its deadline is 1 s; a conversion takes 80 ms)."""
+    seen: list[float] = []
+
+    def late_clock() -> float:
+        t = sim.clock()
+        if len(seen) == 1:  # the first look after the request: the driver was not running
+            while t < seen[0] + 1.5:
+                time.sleep(0.02)
+                t = sim.clock()
+        seen.append(t)
+        return t
+
+    probe.retries = 0  # one GET: it is answered, or this is a ProbeTimeout
+    probe.clock = late_clock
+    assert probe.read().celsius == pytest.approx(20.0, abs=0.05)
+    assert len(seen) >= 2 and seen[1] >= seen[0] + 1.5  # the deadline had passed
+
+
 def test_killed_mid_read_is_a_clear_error_then_the_port_comes_back(
         firmware: Build, tmp_path: Path) -> None:
     link = tmp_path / "ttyFONDUE"  # a stable name, as /dev/serial/by-id/... is

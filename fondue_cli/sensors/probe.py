@@ -256,53 +256,63 @@ class Probe:
         assert error is not None
         raise error
 
-    def _exchange(self, command: str, timeout: float) -> str:
-        """Write one request line and wait for the line that answers it."""
+    def _exchange(self, command: str, timeout: float, flush: bool = True) -> str:
+        """Write one request line and wait for the line that answers it.
+
+        ``flush`` first drops what the port has received (answers to requests that timed
+        out); the boot wait's repeated ``ID`` keeps it, so that a late answer to the previous
+        ``ID`` still counts. A line that arrived by the deadline counts however late this
+        process gets to read it (:meth:`_read_line`).
+        """
         ser = self._serial
         assert ser is not None
         try:
-            ser.reset_input_buffer()
-            self._pending.clear()
+            if flush:
+                ser.reset_input_buffer()
+                self._pending.clear()
             ser.write(command.encode("ascii") + b"\n")
         except serial.SerialTimeoutException:
             raise self._timeout(command, timeout) from None
         except (serial.SerialException, OSError) as err:
             raise self._gone(err) from None
         deadline = self.clock() + timeout
+        late = False
         while True:
-            line = self._read_line(deadline)
+            line = self._read_line(deadline, late)
             if line is None:
                 raise self._timeout(command, timeout)
             words = line.split()
-            if not words or line.startswith("#"):
-                continue  # the boot banner, or an empty line
-            if words[0] in ("OK", "ERR") and len(words) >= 2 and words[1] == command:
-                return line
-            if words[:2] == ["ERR", "LINE"]:
-                raise ProbeGarbled(
-                    f"the probe on {self.port} did not understand {command!r}: {line}",
-                    "line noise or another program writing to the port; it is retried",
-                    self.port, line)
-            if words[0] not in ("OK", "ERR"):
-                raise self._garbled(line)
-            # an answer to an earlier request that timed out: skip it
+            if words and not line.startswith("#"):
+                if words[0] in ("OK", "ERR") and len(words) >= 2 and words[1] == command:
+                    return line
+                if words[:2] == ["ERR", "LINE"]:
+                    raise ProbeGarbled(
+                        f"the probe on {self.port} did not understand {command!r}: {line}",
+                        "line noise or another program writing to the port; it is retried",
+                        self.port, line)
+                if words[0] not in ("OK", "ERR"):
+                    raise self._garbled(line)
+            # the boot banner, an empty line, or an answer to an earlier request that timed
+            # out: skipped; past the deadline only the lines already received are looked at
+            # (a device that talks without end is still timed out)
+            late = late or self.clock() >= deadline
 
-    def _read_line(self, deadline: float) -> str | None:
-        """The next whole line, or None at the deadline (on :attr:`clock`)."""
-        ser = self._serial
-        assert ser is not None
+    def _read_line(self, deadline: float, late: bool = False) -> str | None:
+        """The next whole line, or None if none had arrived when :attr:`clock` reached
+        ``deadline`` (``late``: it has already).
+
+        The clock is read before the port: whatever the probe sent before that moment is in
+        the port's buffer then, and is still read. So a process that the machine leaves
+        waiting for the CPU past the deadline does not call an answer that came in time a
+        timeout.
+        """
         while b"\n" not in self._pending:
-            if self.clock() >= deadline:
-                return None
-            try:
-                chunk = ser.read(max(1, ser.in_waiting))
-            except (serial.SerialException, OSError) as err:
-                raise self._gone(err) from None
-            self._pending += chunk
-            if len(self._pending) > LINE_LIMIT and b"\n" not in self._pending:
-                head = bytes(self._pending[:60])
-                self._pending.clear()
-                raise self._garbled(repr(head))
+            if late or self.clock() >= deadline:
+                self._receive(wait=False)
+                if b"\n" not in self._pending:
+                    return None
+                break
+            self._receive(wait=True)
         raw, _, rest = self._pending.partition(b"\n")
         self._pending = bytearray(rest)
         try:
@@ -312,6 +322,22 @@ class Probe:
         if not text.isprintable():
             raise self._garbled(repr(text[:60]))
         return text
+
+    def _receive(self, wait: bool) -> None:
+        """Add what the port has received to the pending bytes; ``wait``: up to the port's
+        read timeout (50 ms) for at least one byte, else only what is there."""
+        ser = self._serial
+        assert ser is not None
+        try:
+            waiting = ser.in_waiting
+            chunk = ser.read(max(1, waiting)) if wait else ser.read(waiting) if waiting else b""
+        except (serial.SerialException, OSError) as err:
+            raise self._gone(err) from None
+        self._pending += chunk
+        if len(self._pending) > LINE_LIMIT and b"\n" not in self._pending:
+            head = bytes(self._pending[:60])
+            self._pending.clear()
+            raise self._garbled(repr(head))
 
     # ---- the port --------------------------------------------------------------------
 
@@ -331,12 +357,14 @@ class Probe:
             self._drop()
             raise self._gone(err) from None
         deadline = self.clock() + self.boot_timeout
+        flush = True
         while True:  # ID until the firmware has booted and answers
             try:
-                line = self._exchange("ID", min(0.5, max(0.05, deadline - self.clock())))
+                line = self._exchange("ID", min(0.5, max(0.05, deadline - self.clock())), flush)
                 self.identity = self._parse_identity(line)
                 return
             except (ProbeTimeout, ProbeGarbled) as err:
+                flush = isinstance(err, ProbeGarbled)  # a late answer to this ID still counts
                 if self.clock() >= deadline:
                     self._drop()
                     if isinstance(err, ProbeGarbled):
