@@ -64,7 +64,8 @@ def run_cli(capsys):
 #: first (longest processing time first), the rest fills in around them and the workers
 #: finish close together, instead of one worker starting the recipe's ~150 s file last.
 SLOWEST_FILES = ("test_recipe_run.py", "test_franka_backend.py", "test_sim_tasks.py",
-                 "test_fuzz.py", "test_whole_arm.py")
+                 "test_fuzz.py", "test_probe_firmware.py", "test_log_crash.py",
+                 "test_log_damage.py", "test_franka_faults.py", "test_whole_arm.py")
 
 
 def pytest_addoption(parser: pytest.Parser, pluginmanager: pytest.PytestPluginManager) -> None:

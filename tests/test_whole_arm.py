@@ -101,11 +101,25 @@ def test_a_meet_with_the_hands_12_cm_apart_is_refused_naming_both_hands():
     assert plan_task(load_task_text(MEET_12, "meet.yaml"), joints=False).satisfied
 
 
-def test_an_object_in_the_straight_path_is_planned_around_and_not_touched():
-    task = load_task_text(BLOCK, "block.yaml")
+@pytest.fixture(scope="module")
+def planned():
+    """``planned(name)``: the task and its whole-arm plan of ``block`` or ``swap``, planned once
+    for the module (the tests only read them)."""
+    done: dict[str, tuple] = {}
+
+    def get(name: str) -> tuple:
+        if name not in done:
+            task = load_task_text({"block": BLOCK, "swap": SWAP}[name], f"{name}.yaml")
+            done[name] = task, plan_task(task)
+        return done[name]
+
+    return get
+
+
+def test_an_object_in_the_straight_path_is_planned_around_and_not_touched(planned):
+    task, plan = planned("block")
     straight = plan_task(task, joints=False).arms["right"].samples.position
     assert np.ptp(straight[:, 2]) < 1e-9  # the Cartesian plan goes straight through the box
-    plan = plan_task(task)
     assert plan.collision.hand_rounds >= 1
     assert _clearance(plan) >= 0.02 - 1e-6
     p = plan.arms["right"].samples.position
@@ -116,9 +130,8 @@ def test_an_object_in_the_straight_path_is_planned_around_and_not_touched():
     _simulator_keeps_the_planned_clearance(report)
 
 
-def test_two_arms_swapping_sides_pass_one_over_the_other_without_contact():
-    task = load_task_text(SWAP, "swap.yaml")
-    plan = plan_task(task)
+def test_two_arms_swapping_sides_pass_one_over_the_other_without_contact(planned):
+    task, plan = planned("swap")
     assert _clearance(plan) >= 0.02 - 1e-6
     z = {arm: ap.samples.position[:, 2] for arm, ap in plan.arms.items()}
     mid = len(z["left"]) // 2
@@ -175,10 +188,8 @@ def test_support_functions_are_the_largest_projection_of_the_shape():
 
 
 @pytest.mark.parametrize("name", ["block", "swap"])
-def test_the_planned_clearance_holds_at_every_sample_by_the_collision_model(name):
-    text = {"block": BLOCK, "swap": SWAP}[name]
-    task = load_task_text(text, f"{name}.yaml")
-    plan = plan_task(task)
+def test_the_planned_clearance_holds_at_every_sample_by_the_collision_model(planned, name):
+    task, plan = planned(name)
     scene = SceneClearance(scene_model(task))
     margins, _ = scene.sample_distances({a: jt.q for a, jt in plan.joints.items()})
     assert margins.min() >= -1e-6  # every pair at its clearance (own links: not overlapping)
