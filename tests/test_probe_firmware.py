@@ -110,6 +110,21 @@ def _lines(stream: IO[str], count: int, timeout: float = 20.0) -> list[str]:
         raise AssertionError(f"fewer than {count} lines within {timeout} s") from None
 
 
+@pytest.fixture
+def ctrl_c_reaches_children() -> Iterator[None]:
+    """Children started in the test are interrupted by SIGINT even when this process was
+    started with SIGINT ignored (e.g. a background job of a shell without job control): exec
+    keeps an ignored signal ignored, but resets a handled one to its default."""
+    if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:
+        yield
+        return
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _fondue(*args: str, env: dict[str, str] | None = None,
             timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "fondue_cli", *args], capture_output=True,
@@ -373,6 +388,7 @@ def test_implausible_jump_is_flagged(sim: SimProbe, probe: Probe) -> None:
 # ---- the CLI ---------------------------------------------------------------------------
 
 
+@pytest.mark.usefixtures("ctrl_c_reaches_children")
 def test_sensor_sim_and_read(firmware: Build, cache_home: Path) -> None:
     env = {**os.environ, "XDG_CACHE_HOME": str(cache_home)}
     proc = subprocess.Popen(
@@ -398,6 +414,7 @@ def test_sensor_sim_and_read(firmware: Build, cache_home: Path) -> None:
     assert "Traceback" not in stderr
 
 
+@pytest.mark.usefixtures("ctrl_c_reaches_children")
 def test_watch_prints_readings_until_interrupted(sim: SimProbe) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "fondue_cli", "sensor", "read", "--port", sim.port, "--watch",
