@@ -125,6 +125,18 @@ def ctrl_c_reaches_children() -> Iterator[None]:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _interrupt(proc: subprocess.Popen[str]) -> str:
+    """Ctrl-C for a child; its stderr. One that does not stop within 10 s fails the test and
+    is killed, not left running (with its simulator) after it."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=10)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+
+
 def _fondue(*args: str, env: dict[str, str] | None = None,
             timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "fondue_cli", *args], capture_output=True,
@@ -408,8 +420,7 @@ def test_sensor_sim_and_read(firmware: Build, cache_home: Path) -> None:
         assert result.returncode == 0, result.stderr
         assert json.loads(result.stdout)["celsius"] == pytest.approx(73.0, abs=0.05)
     finally:
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=10)
+        stderr = _interrupt(proc)
     assert proc.returncode == 0, stderr
     assert "Traceback" not in stderr
 
@@ -424,8 +435,7 @@ def test_watch_prints_readings_until_interrupted(sim: SimProbe) -> None:
     try:
         lines = [json.loads(line) for line in _lines(proc.stdout, 3)]
     finally:
-        proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=10)
+        _interrupt(proc)
     assert proc.returncode == 0
     assert [round(x["celsius"]) for x in lines] == [20, 20, 20]
     assert lines[0]["time"] < lines[1]["time"] < lines[2]["time"]
