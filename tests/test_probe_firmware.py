@@ -463,6 +463,30 @@ def test_another_device_on_the_port_is_named_garbled() -> None:
         os.close(master)
 
 
+def test_the_tail_of_an_answer_cut_by_a_flush_is_not_garbled() -> None:
+    """The driver drops what the port holds before a request: an answer in flight is cut, and
+    the next line is its tail. A probe whose every answer comes after such a tail (as under a
+    loaded machine in CI) still opens: the tail is skipped, the answer that follows is read."""
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    ident = b"fondue-temp 1.0.0 rref=4300 r0=1000 wires=2 filter=50 min=-100 max=300 chip=ok"
+
+    def probe() -> None:
+        try:
+            while os.read(master, 64):
+                os.write(master, ident[6:] + b"\r\nOK ID " + ident + b"\r\n")
+        except OSError:
+            pass
+
+    threading.Thread(target=probe, daemon=True).start()
+    try:
+        with Probe(os.ttyname(slave), boot_timeout=2.0) as p:
+            assert p.identity is not None
+    finally:
+        os.close(slave)
+        os.close(master)
+
+
 def test_missing_port_is_a_message_not_a_traceback(tmp_path: Path) -> None:
     result = _fondue("sensor", "read", "--port", str(tmp_path / "ttyUSB9"))
     assert result.returncode == 1

@@ -262,7 +262,9 @@ class Probe:
         ``flush`` first drops what the port has received (answers to requests that timed
         out); the boot wait's repeated ``ID`` keeps it, so that a late answer to the previous
         ``ID`` still counts. A line that arrived by the deadline counts however late this
-        process gets to read it (:meth:`_read_line`).
+        process gets to read it (:meth:`_read_line`). The first line after a flush may be the
+        tail of a line the flush cut (an answer in flight): one that is not an answer or a
+        comment is skipped, and called garbled only if no answer follows it in time.
         """
         ser = self._serial
         assert ser is not None
@@ -277,11 +279,19 @@ class Probe:
             raise self._gone(err) from None
         deadline = self.clock() + timeout
         late = False
+        cut = flush  # the next line may be the tail of one the flush cut
+        skipped: str | None = None
         while True:
             line = self._read_line(deadline, late)
             if line is None:
+                if skipped is not None:  # nothing but that line: not the firmware's tail
+                    raise self._garbled(skipped)
                 raise self._timeout(command, timeout)
             words = line.split()
+            first, cut = cut, False
+            if first and words and words[0] not in ("OK", "ERR") and not line.startswith("#"):
+                skipped = line
+                continue
             if words and not line.startswith("#"):
                 if words[0] in ("OK", "ERR") and len(words) >= 2 and words[1] == command:
                     return line
