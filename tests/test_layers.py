@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "fondue_cli"
 
 #: The layers, top to bottom: a package of ``fondue_cli`` each, and ``base``.
-ORDER = ["cli", "commands", "recipe", "run", "tracking", "backends", "logs", "output", "planning",
+ORDER = ["cli", "commands", "sweep", "recipe", "run", "tracking", "backends", "logs", "output", "planning",
          "lqt", "task", "robot", "geometry", "sensors", "base"]
 #: The modules of the package's root and their layer (the root package itself is the base's).
 ROOT_MODULES = {"cli": "cli", "__main__": "cli", "errors": "base", "exceptions": "base",

@@ -277,6 +277,30 @@ class SimBackend:
             if ahead > 0.0:
                 _time.sleep(ahead)
 
+    # ------------------------------------------------------------------ kinematic runs
+
+    def place(self, arm: int, q: np.ndarray, dq: np.ndarray) -> None:
+        """Put arm ``arm``'s seven joints at (q, q̇) without dynamics (its fingers as they are):
+        a kinematic run (:mod:`fondue_cli.run.kinematic`)."""
+        a = self.arms[arm]
+        body, cid = a.body, self.cid
+        for j in range(7):
+            pb.resetJointState(body, j, float(q[j]), float(dq[j]), physicsClientId=cid)
+        a.q[:] = q
+        a.dq[:] = dq
+        a.read_at = self._steps
+
+    def coast(self, steps: int) -> None:
+        """Let ``steps`` control periods pass without integrating the dynamics (the arms stay
+        where :meth:`place` put them)."""
+        self._steps += int(steps)
+        self._t = self._steps * self.dt
+
+    def settle_contacts(self) -> None:
+        """Find the contacts of the bodies where they are now (for :meth:`contact`), without a
+        physics step."""
+        pb.performCollisionDetection(physicsClientId=self.cid)
+
     def _servo(self, a: _Arm) -> None:
         """The joint velocity interface: τ = M (q̇_cmd − q̇)/dt + h on the true model, i.e.
         the inverse dynamics ``τ = RNEA(q, q̇, (q̇_cmd − q̇)/dt)`` (one Pinocchio pass)."""

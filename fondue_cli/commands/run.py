@@ -6,6 +6,7 @@ import click
 
 from fondue_cli.commands.run_recipe import run_recipe
 from fondue_cli.errors import FondueError
+from fondue_cli.sweep import FIDELITIES
 from fondue_cli.task.model import CONTROLLERS
 
 
@@ -37,6 +38,11 @@ from fondue_cli.task.model import CONTROLLERS
               help="Recipes: read the pot's temperature from the heat model, through the real "
               "firmware on a simulated Nano fed by the heat model (firmware), or from a probe on "
               "a serial port.")
+@click.option("--perturb-seed", type=click.IntRange(0), default=None,
+              help="Recipes: replay rollout S of `fondue sweep` exactly (its perturbed kitchen).")
+@click.option("--fidelity", type=click.Choice(FIDELITIES), default="physics", show_default=True,
+              help="With --perturb-seed: the sweep's fidelity.")
+@click.option("--vary", multiple=True, metavar="NAME=DISTRIBUTION", help="With --perturb-seed: the sweep's --vary.")
 @click.option("--robot", "robots", multiple=True, metavar="NAME=ADDRESS",
               help="franka: the FCI address of the task's arm NAME (repeat for each arm).")
 @click.option("--realtime", type=click.Choice(["auto", "enforce", "ignore"]), default="auto",
@@ -48,6 +54,7 @@ from fondue_cli.task.model import CONTROLLERS
 def run(task_file: str, backend: str, controller: str | None, gui: bool, model_error: float,
         seed: int, log_file: str | None, plot_file: str | None, report_file: str | None,
         from_step: int, resume: str | None, thermometer: str = "model",
+        perturb_seed: int | None = None, fidelity: str = "physics", vary: tuple[str, ...] = (),
         robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
 
@@ -70,9 +77,20 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         if gui:
             raise FondueError("--gui is the simulator's window; it has no meaning with --backend franka",
                               exit_code=2)
+        if perturb_seed is not None or vary or fidelity != "physics":
+            raise FondueError("--perturb-seed, --fidelity and --vary replay a rollout of `fondue sweep` "
+                              "in the simulated kitchen (--backend sim)", exit_code=2)
     else:
         if robots or recover or realtime != "auto":
             raise FondueError("--robot, --realtime and --recover are options of --backend franka", exit_code=2)
+        if perturb_seed is not None and is_recipe(task_file):  # one rollout of a sweep, replayed
+            from fondue_cli.commands.sweep import replay
+
+            return replay(task_file, perturb_seed, fidelity=fidelity, vary=vary, controller=controller,
+                          log_file=log_file, plot_file=plot_file, report_file=report_file)
+        if perturb_seed is not None or vary or fidelity != "physics":
+            raise FondueError("--perturb-seed, --fidelity and --vary replay a rollout of `fondue sweep` on a recipe",
+                              exit_code=2)
         if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
             return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
                               log_file=log_file, plot_file=plot_file, report_file=report_file,

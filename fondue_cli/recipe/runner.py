@@ -26,6 +26,7 @@ from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
 from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.run.kinematic import follow_plan
 from fondue_cli.run.loop import arm_models, run_plan
 from fondue_cli.run.outcome import RunResult
 from fondue_cli.task import model as m
@@ -72,7 +73,7 @@ class RecipeRunner:
     def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
                  model_error: float = 0.0, seed: int = 0,
                  progress: Callable[[str, str, float | None], None] | None = None,
-                 log=None) -> None:
+                 log=None, fidelity: str = "physics") -> None:
         self.recipe = recipe
         self.world = world
         self.controller = controller
@@ -80,6 +81,9 @@ class RecipeRunner:
         self.seed = seed
         self.progress = progress or (lambda kind, message, fraction: None)
         self.log = log
+        #: physics: every motion tracked in PyBullet at 1 kHz (run_plan); kinematic: the arms
+        #: put on the planned joints (fondue_cli.run.kinematic.follow_plan)
+        self.fidelity = fidelity
         self.models = {name: m_ for name, m_ in
                        arm_models(_placeholder_task(recipe), model_error, seed).items()}
         self.result = RecipeResult(recipe)
@@ -186,8 +190,11 @@ class RecipeRunner:
         except FondueError as err:
             return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
-        run = run_plan(plan, self.world, self.controller, models=self.models,
-                       model_error=self.model_error, sink=sink, settle_time=0.05)
+        if self.fidelity == "kinematic":
+            run = follow_plan(plan, self.world, self.models, sink=sink, model_error=self.model_error)
+        else:
+            run = run_plan(plan, self.world, self.controller, models=self.models,
+                           model_error=self.model_error, sink=sink, settle_time=0.05)
         self.result.events.extend(run.record.events)
         if run.stopped:
             return False, run.reason, run

@@ -1,12 +1,11 @@
-"""`fondue sweep RECIPE --perturb N`: the thesis's claim as a measurement.
+"""The narrow perturbation of the recipe's own tests (tests/test_recipe_run.py).
 
-"Allow robots to understand the goal of their task and not actions that lead to it": a
-recipe whose goals are written relative to the objects must still work when the kitchen is
-not the one it was written for. Each of N seeded perturbations changes the scene — every
-movable object shifted on the table (with its ``NAME_place`` marker and whatever fixed
-object stands within its footprint, e.g. the burner under the pot and the probe on it), the
-pot swapped for a bigger one, the bottle for a taller one — and runs the unedited recipe.
-The sweep reports the success rate and why the failures failed.
+Every movable object shifted on the table by up to 3 cm (with its ``NAME_place`` marker and
+whatever fixed object stands within its footprint), with probability 1/2 each the pot 5-20 %
+wider and the bottle 10-30 % taller. `fondue sweep` draws its kitchens differently and wider
+(:mod:`fondue_cli.sweep`, docs/recipe-format.md, Sweeps); this one stays because the recipe
+test's one rollout runs on the kitchen it gives for seed 1, which the FondueBot is known to
+handle (the sweep's own draw of seed 1 at ±3 cm is not: its first step cannot be planned).
 """
 
 from __future__ import annotations
@@ -16,9 +15,6 @@ import math
 
 import numpy as np
 
-from fondue_cli.recipe.report import build_recipe_report
-from fondue_cli.recipe.runner import RecipeRunner
-from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.task.scene import ObjectSpec, Scene
 
 
@@ -116,29 +112,3 @@ def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> 
     for member in _group(scene, name):
         objects[member] = _shift(objects[member], np.array([distance, 0.0]))
     return dataclasses.replace(scene, objects=objects)
-
-
-def sweep(recipe, n: int, seed: int = 0, controller: str | None = None, progress=None) -> dict:
-    """Run ``recipe`` on ``n`` perturbed scenes; the JSON-able sweep report."""
-    runs = []
-    for i in range(n):
-        scene, what = perturb(recipe.scene, seed + i)
-        variant = dataclasses.replace(recipe, scene=scene)
-        with RecipeWorld(scene, variant.env()) as world:
-            result = RecipeRunner(variant, world, controller).run()
-            report = build_recipe_report(result, world, controller or "osc")
-        failed = next((s for s in reversed(result.steps) if not s.ok), None)
-        runs.append({"seed": seed + i, "perturbation": what.describe(), "shifts_m": what.shifts,
-                     "wider": what.scaled, "taller": what.taller, "ok": result.ok, "reason": result.reason,
-                     "failed_step": failed.name if failed and not result.ok else None,
-                     "report": report})
-        if progress is not None:
-            progress(i, runs[-1])
-    ok = sum(bool(r["ok"]) for r in runs)
-    reasons: dict[str, int] = {}
-    for r in runs:
-        if not r["ok"]:
-            key = f"step '{r['failed_step']}'"
-            reasons[key] = reasons.get(key, 0) + 1
-    return {"fondue": 1, "recipe": recipe.name, "perturbations": n, "seed": seed,
-            "success_rate": ok / n if n else None, "succeeded": ok, "failures": reasons, "runs": runs}

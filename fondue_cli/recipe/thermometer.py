@@ -6,13 +6,27 @@
 * :class:`FirmwareThermometer` is the whole chain without hardware: the heat model's
   temperature is set on the simulated PT1000 of the firmware-in-the-loop harness (the real
   firmware on a simulated ATmega328P with a simulated MAX31865), and the recipe reads what
-  the firmware answers over its serial line, through the same driver as on the real robot.
+  the firmware answers over its serial line, through the same driver as on the real robot;
+* :class:`OffThermometer` reads another one off by an offset and a Gaussian noise (a sweep's
+  ``thermometer_offset`` and ``thermometer_noise``).
 """
 
 from __future__ import annotations
 
+from typing import Protocol
+
+import numpy as np
+
 from fondue_cli.sensors.probe import Probe
 from fondue_cli.sensors.thermal import PotThermalModel
+
+
+class Thermometer(Protocol):
+    name: str
+
+    def read(self) -> float: ...
+
+    def close(self) -> None: ...
 
 
 class ModelThermometer:
@@ -71,3 +85,25 @@ class FirmwareThermometer(SerialThermometer):
             super().close()
         finally:
             self.sim.stop()
+
+
+class OffThermometer:
+    """``read() = inner.read() + offset + n``, ``n ~ N(0, std²)`` from its own seeded
+    generator, so the same rollout reads the same sequence of errors."""
+
+    name = "perturbed"
+
+    def __init__(self, inner: Thermometer, offset: float, std: float, seed: int) -> None:
+        self.inner = inner
+        self.offset = float(offset)
+        self.std = float(std)
+        self.rng = np.random.default_rng([seed, 7919])
+        self.reads = 0
+
+    def read(self) -> float:
+        self.reads += 1
+        noise = float(self.rng.normal(0.0, self.std)) if self.std > 0 else 0.0
+        return self.inner.read() + self.offset + noise
+
+    def close(self) -> None:
+        self.inner.close()

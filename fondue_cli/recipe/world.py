@@ -104,12 +104,14 @@ class RecipeWorld(SimBackend):
                 self.state.pots[sname] = pot
                 self.state.max_temperature[sname] = pot.temperature
                 self._add_contents(pot, self.state.contents.get(s.model, {}))
-        self.thermometers: dict[str, th.ModelThermometer | th.SerialThermometer] = {}
+        self.thermometers: dict[str, th.Thermometer] = {}
         self._time_offset = 0.0
         #: kitchen time that passed without physics (waits, :meth:`fast_forward`), s
         self.fast_forwarded_s = 0.0
         #: physics steps simulated (motions and gripper actions)
         self.physics_steps = 0
+        #: control periods passed in kinematic runs (:meth:`coast`: no physics)
+        self.kinematic_steps = 0
         self.finger_target = [panda.FINGER_MAX for _ in self.arms]
 
     def _add_object(self, obj) -> int:
@@ -155,6 +157,13 @@ class RecipeWorld(SimBackend):
             self._carry(held)
         self._pour(dt)
         self._heat(dt)
+
+    def coast(self, steps: int) -> None:
+        """A kinematic run's time step: ``steps`` periods pass with the arms where they were
+        placed; what they hold is carried there, pouring and heat go on (no physics step)."""
+        super().coast(steps)
+        self.kinematic_steps += int(steps)
+        self._after_step(steps * self.dt)
 
     def fast_forward(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass with the arms frozen (no physics steps)."""

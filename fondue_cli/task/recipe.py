@@ -13,7 +13,9 @@ one of::
 
 plus an optional ``name`` and ``on_failure: stop | {retry: N}``. Conditions and quantities
 are expressions (:mod:`fondue_cli.task.expressions`) of the recipe's ``parameters``, the
-scene's sensors and the contents of its objects (``caquelon.wine_ml``).
+scene's sensors and the contents of its objects (``caquelon.wine_ml``). An optional
+top-level ``sweep:`` declares the perturbations of ``fondue sweep``
+(:mod:`fondue_cli.task.perturbations`).
 
 Loading checks the whole recipe with the quality of task files: every motion is validated
 as a task at the place the arms will be after the previous steps (reach included), every
@@ -25,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +36,7 @@ from fondue_cli.errors import Diagnostics, FondueError, Mark
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
+from fondue_cli.task.perturbations import read_sweep
 from fondue_cli.task.reader import Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
@@ -112,6 +115,7 @@ class Recipe:
     defaults: dict[str, YNode]  # dt / system / planner / tracking for every motion
     steps: tuple[Step, ...]
     previews: tuple[tuple[str, m.Task], ...] = ()  # (step path, task) as validated: arms where the steps leave them
+    sweep: dict = field(default_factory=dict)  # `sweep:`: perturbation name -> Distribution, or False (off)
 
     def env(self) -> dict[str, float]:
         return dict(self.parameters)
@@ -148,7 +152,7 @@ class _RecipeBuilder:
     def build(self, root: YNode, check_reach: bool) -> Recipe | None:
         r = self.r
         top = r.mapping(root, "the recipe", required=("fondue", "recipe", "scene", "steps"),
-                        optional=("parameters", "dt", "system", "planner", "tracking"))
+                        optional=("parameters", "dt", "system", "planner", "tracking", "sweep"))
         if top is None:
             return None
         version = top.get("fondue")
@@ -178,12 +182,14 @@ class _RecipeBuilder:
                                     Mark(where.file, where.line, where.column + err.column - 1)
                                     if where else None)
         defaults = {k: top.entries[k] for k in ("dt", "system", "planner", "tracking") if k in top}
+        sweep = read_sweep(r, top.get("sweep"), self.scene) if "sweep" in top else {}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
             return None
         recipe = Recipe(self.file, name, self.text, params, self.scene, defaults, tuple(steps))
         previews = validate_motions(recipe, self.r.diags, check_reach)
-        return Recipe(self.file, name, self.text, params, self.scene, defaults, tuple(steps), tuple(previews))
+        return Recipe(self.file, name, self.text, params, self.scene, defaults, tuple(steps), tuple(previews),
+                      sweep)
 
     def _parameters(self, node: YNode | None) -> dict[str, float]:
         out: dict[str, float] = {}
