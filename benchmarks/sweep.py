@@ -12,12 +12,16 @@ before and after: the numbers depend on what else runs on the machine).
    world) costs the same in both. For the short recipe (two one-second motions and a short
    wait in the FondueBot's kitchen, ``--rollouts`` seeds at the default perturbations) and
    the FondueBot itself (tasks/fondue.yaml on its kitchen as written, ``--fondue`` seeds;
-   0 to skip; minutes each).
+   0 to skip; minutes each). Where the two fidelities end a rollout differently (one fails
+   a step the other passes), a line compares them on the same work: the recipe's wall time up
+   to the step where the shorter one ended.
 2. **Throughput**: the short recipe's ``--rollouts`` seeds, serial (one after another in this
    process) against Ray with 2 workers (a local instance started for the sweep), per
    fidelity: rollouts per minute, the speed-up, and the overhead per rollout. ``wall`` is from
    the submission of the rollouts to the last result; Ray's start-up (starting the local
-   instance) is measured apart. The overhead per rollout is the worker time not spent inside
+   instance, then one throwaway rollout per worker, so that both workers have imported
+   fondue and built their first world, as the serial process has) is measured apart
+   (``Ray start s``). The overhead per rollout is the worker time not spent inside
    the rollout function: ``(workers × wall − Σ rollout wall) / n`` (scheduling, moving the
    recipe, the workers' first imports); ``rollout s`` is the mean wall time inside the rollout
    function — when it grows from serial to Ray, the two workers did not get two cores. The
@@ -69,7 +73,7 @@ def serial_rows(recipe, fidelity: str, seeds: list[int], space: dict) -> list[di
         r = rollout(recipe, space, seed, fidelity)
         motions = sum(s.run.wall_s for s in r.result.steps if s.run is not None) if r.result else 0.0
         out.append({**r.row, "motion_wall_s": motions,
-                    "steps": len(r.result.steps) if r.result else 0})
+                    "ends": [(st.path, st.wall_end_s) for st in r.result.steps] if r.result else []})
     return out
 
 
@@ -86,9 +90,9 @@ def measure(recipe, fidelity: str, seeds: list[int]) -> list[dict]:
                 "ok": sum(r["ok"] for r in rows), "start": 0.0})
     rows = []
     t0 = time.perf_counter()
-    info = run_ray(recipe, sp, seeds, fidelity, None, rows.append, workers=2)
+    info = run_ray(recipe, sp, seeds, fidelity, None, rows.append, workers=2, warm_up=True)
     end = time.perf_counter()
-    start = info["start_s"]
+    start = info["start_s"] + info["warm_s"]
     wall = end - t0 - start  # from the rollouts' submission to the last result
     out.append({"mode": "ray, 2 workers", "wall": wall, "busy": sum(r["wall_s"] for r in rows), "workers": 2,
                 "ok": sum(r["ok"] for r in rows), "start": start})
@@ -116,6 +120,23 @@ def fidelity_table(cases: list[tuple[str, object, list[int], dict]]) -> None:
             seed_text = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
             print(f"{name:10} {seed_text:7} {fid:9} {outcomes[:24]:24} {per[fid]:9.2f} {ratio:>6} "
                   f"{mot[fid]:9.2f} {mratio:>6}")
+        for p_row, k_row in zip(res["physics"], res["kinematic"]):
+            # where the fidelities' outcomes differ, the same work: the steps up to where the
+            # shorter one ended (the first time the physics run finished that step)
+            if p_row["outcome"] == k_row["outcome"] and p_row["path"] == k_row["path"]:
+                continue
+            shorter, longer = (k_row, p_row) if len(k_row["ends"]) < len(p_row["ends"]) else (p_row, k_row)
+            if not shorter["ends"]:
+                continue
+            last, w_short = shorter["ends"][-1]
+            w_long = next((w for path, w in longer["ends"] if path == last), None)
+            if w_long is None:
+                continue
+            w_p, w_k = (w_long, w_short) if shorter is k_row else (w_short, w_long)
+            print(f"{name:10} {p_row['seed']:<7d} outcomes differ (physics {p_row['outcome']}@{p_row['path']}, "
+                  f"kinematic {k_row['outcome']}@{k_row['path']}); the recipe's steps up to {last} "
+                  f"({len(shorter['ends'])} step results): physics {w_p:.1f} s, kinematic {w_k:.1f} s, "
+                  f"ratio {w_p / w_k:.1f}")
 
 
 def import_ray_s() -> float:
@@ -125,7 +146,7 @@ def import_ray_s() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rollouts", type=int, default=6, help="seeds of the short recipe")
+    ap.add_argument("--rollouts", type=int, default=12, help="seeds of the short recipe")
     ap.add_argument("--fondue", type=int, default=1, help="seeds of the FondueBot (0: skip it)")
     args = ap.parse_args()
     from fondue_cli.task.perturbations import space

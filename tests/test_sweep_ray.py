@@ -19,7 +19,7 @@ import time
 import pytest
 from sweep_recipes import ROOT, short_recipe
 
-N = 4
+N = 6
 
 
 @pytest.fixture(scope="module")

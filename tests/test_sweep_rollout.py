@@ -123,6 +123,9 @@ def test_a_kinematic_rollout_follows_the_planned_joints_exactly(short):
             assert a["k"][-1] == jt.q.shape[0] - 1  # to the plan's last sample
             assert np.max(a["position_error"]) < 1e-4  # FK of the planned joints: the hand's path
     assert all(s["ok"] for s in out.report["steps"])  # the wait on the (perturbed) thermometer too
+    rep = out.report  # not one physics step: the motions' time passed kinematically, the wait's fast-forwarded
+    assert rep["physics_s"] == 0.0 and rep["kinematic_s"] >= 2.0 - 1e-9
+    assert rep["kinematic_s"] + rep["fast_forwarded_s"] == pytest.approx(rep["duration_s"], abs=1e-9)
     assert out.report["temperatures"]["pot_temperature"]["final_c"] > 21.0  # the burner heated
 
 

@@ -244,7 +244,7 @@ def format_sweep(report: dict) -> str:
                      f"{ahi * 100:.1f} %)")
     for key, words in (("rejected", "without a sensible layout (not rolled out)"),
                        ("errors", "raised an error (a bug: counted as failures)"),
-                       ("lost", "lost with their workers (run the sweep again to resume)")):
+                       ("lost", "lost with their workers (--resume the report to run them again)")):
         if report[key]:
             lines.append(f"  {report[key]} {words}")
     for title, groups in (("failures", report["failures"]), ("out of reach", report["unreachable_groups"])):

@@ -80,6 +80,7 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "tracked_motion_s": tracked,
         "physics_s": world.physics_steps * world.dt,
         "fast_forwarded_s": world.fast_forwarded_s,
+        "kinematic_s": world.kinematic_steps * world.dt,
         "tracked_real_time_factor": tracked / wall if wall > 0 else None,
         "temperatures": temps,
         "contents": {n: c for n, c in world.state.contents.items() if c},

@@ -48,6 +48,7 @@ class StepResult:
     reason: str | None = None
     attempts: int = 1
     run: RunResult | None = None  # for motions
+    wall_end_s: float = 0.0  # wall time from the recipe's start to this step's end (s)
 
 
 @dataclass
@@ -89,6 +90,7 @@ class RecipeRunner:
         self.result = RecipeResult(recipe)
         self.t0 = world.time
         self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
+        self._w0 = time.perf_counter()  # the recipe's start (wall clock), set again by run()
 
     # ------------------------------------------------------------------ the world's state
 
@@ -115,7 +117,7 @@ class RecipeRunner:
     # ------------------------------------------------------------------ running
 
     def run(self, from_step: int = 0) -> RecipeResult:
-        w0 = time.perf_counter()
+        w0 = self._w0 = time.perf_counter()
         try:
             for step in self.recipe.steps[from_step:]:
                 if not self._run_with_retries(step):
@@ -138,7 +140,8 @@ class RecipeRunner:
                 ok, reason, run = self._run(step)
             except ExpressionError as err:  # a condition with no value now (division by zero, ...)
                 ok, reason, run = False, str(err), None
-            res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run)
+            res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run,
+                             time.perf_counter() - self._w0)
             self.result.steps.append(res)
             self._note_temperature()
             if self.log is not None:

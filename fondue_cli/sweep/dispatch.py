@@ -60,7 +60,7 @@ def _lost(seed: int, err: BaseException) -> dict[str, Any]:
     return {"seed": seed, "outcome": "lost", "ok": False, "unreachable": False, "reachable": False,
             "step": None, "path": None,
             "reason": f"the rollout's worker died {MAX_RETRIES + 1} times ({type(err).__name__}); "
-                      "resume the sweep to run it again", "values": {}, "wall_s": 0.0, "sim_s": None,
+                      "--resume the sweep to run it again", "values": {}, "wall_s": 0.0, "sim_s": None,
             "layout_attempts": 0, "worker": None}
 
 
@@ -85,8 +85,12 @@ def start_ray(address: str | None, workers: int | None) -> Any:
 
 def run_ray(recipe: Recipe, space: dict[str, Distribution], seeds: list[int], fidelity: str,
             controller: str | None, on_row: OnRow, address: str | None = None,
-            workers: int | None = None) -> dict[str, Any]:
-    """The rollouts as Ray tasks, each row to ``on_row`` as it finishes; Ray is shut down after."""
+            workers: int | None = None, warm_up: bool = False) -> dict[str, Any]:
+    """The rollouts as Ray tasks, each row to ``on_row`` as it finishes; Ray is shut down after.
+
+    ``warm_up`` (benchmarks/sweep.py): first one throwaway rollout per core of the cluster, so
+    that every worker has imported fondue and built its first world and models before the
+    rollouts are timed (``warm_s`` in the result: its wall time)."""
     import ray
     from ray.exceptions import RayTaskError
 
@@ -95,11 +99,16 @@ def run_ray(recipe: Recipe, space: dict[str, Distribution], seeds: list[int], fi
     started = time.perf_counter() - t0
     try:
         resources = ray.cluster_resources()
-        info = {"mode": "ray", "address": address or "local", "max_retries": MAX_RETRIES,
+        info: dict[str, Any] = {"mode": "ray", "address": address or "local", "max_retries": MAX_RETRIES,
                 "nodes": sum(1 for n in ray.nodes() if n.get("Alive")), "cpus": int(resources.get("CPU", 0)),
                 "start_s": started}
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_remote_rollout)
         recipe_ref = ray.put(recipe)
+        if warm_up:
+            w0 = time.perf_counter()
+            ray.get([task.remote(recipe_ref, space, seeds[0], fidelity, controller)
+                     for _ in range(max(1, info["cpus"]))])
+            info["warm_s"] = time.perf_counter() - w0
         pending = {task.remote(recipe_ref, space, seed, fidelity, controller): seed for seed in seeds}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
