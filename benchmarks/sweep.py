@@ -73,7 +73,8 @@ def serial_rows(recipe, fidelity: str, seeds: list[int], space: dict) -> list[di
         r = rollout(recipe, space, seed, fidelity)
         motions = sum(s.run.wall_s for s in r.result.steps if s.run is not None) if r.result else 0.0
         out.append({**r.row, "motion_wall_s": motions,
-                    "ends": [(st.path, st.wall_end_s) for st in r.result.steps] if r.result else []})
+                    "ends": [(st.path, st.wall_end_s) for st in r.result.steps if st.kind != "repeat"]
+                    if r.result else []})
     return out
 
 
@@ -122,7 +123,8 @@ def fidelity_table(cases: list[tuple[str, object, list[int], dict]]) -> None:
                   f"{mot[fid]:9.2f} {mratio:>6}")
         for p_row, k_row in zip(res["physics"], res["kinematic"]):
             # where the fidelities' outcomes differ, the same work: the steps up to where the
-            # shorter one ended (the first time the physics run finished that step)
+            # shorter one ended (the first time the longer one finished that step; a repeat's
+            # own result comes after all its rounds, so only the steps inside it count)
             if p_row["outcome"] == k_row["outcome"] and p_row["path"] == k_row["path"]:
                 continue
             shorter, longer = (k_row, p_row) if len(k_row["ends"]) < len(p_row["ends"]) else (p_row, k_row)
@@ -146,7 +148,8 @@ def import_ray_s() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rollouts", type=int, default=12, help="seeds of the short recipe")
+    ap.add_argument("--rollouts", type=int, default=12, help="seeds of the short recipe (0: only the FondueBot's "
+                    "fidelity line)")
     ap.add_argument("--fondue", type=int, default=1, help="seeds of the FondueBot (0: skip it)")
     args = ap.parse_args()
     from fondue_cli.task.perturbations import space
@@ -160,12 +163,15 @@ def main() -> None:
         print(f"{os.cpu_count()} cores; at the start: {uptime()}")
         print(f"`import ray` takes {import_ray_s():.2f} s in a fresh process")
         print("\n1. fidelity: the same rollouts serially, physics against kinematic")
-        cases = [("short", short, seeds, space(short.sweep, short.scene))]
+        cases = [("short", short, seeds, space(short.sweep, short.scene))] if seeds else []
         if args.fondue:
             fondue = load_recipe(ROOT / "tasks" / "fondue.yaml")
             cases.append(("FondueBot", fondue, list(range(args.fondue)), {}))  # the kitchen as written
         fidelity_table(cases)
         print(f"   ({uptime()})")
+        if not seeds:
+            print(f"at the end: {uptime()}")
+            return
         print("\n2. throughput: the short recipe, serial against Ray with 2 workers")
         print(f"{'fidelity':9} {'mode':15} {'n':>3} {'ok':>3} {'wall s':>8} {'per min':>8} "
               f"{'speed-up':>8} {'rollout s':>9} {'overhead/rollout s':>19} {'Ray start s':>11}")
