@@ -7,7 +7,6 @@ Ray is imported only when the sweep starts (:mod:`fondue_cli.sweep.dispatch`).
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -82,6 +81,8 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
     (docs/recipe-format.md, Sweeps) — as Ray tasks, and report the success rate over the
     reachable draws with its 95 % interval, and the failures grouped by step and reason,
     each with the command that replays one."""
+    # lazy, like this module (cli.LazyGroup): rich, the recipe loader
+    from fondue_cli.commands.progress import SweepProgress
     from fondue_cli.sweep import report as rp
     from fondue_cli.task.recipe import load_recipe
 
@@ -128,12 +129,12 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
         return report
 
     ok = sum(bool(r["ok"]) for r in rows.values() if seed <= r["seed"] < seed + n)
-    with SweepProgress(n, n - len(seeds), ok) as progress:
+    with SweepProgress(n, done=n - len(seeds), ok=ok) as progress:
         def on_row(row: dict) -> None:
             rows[row["seed"]] = row
             session["rollouts"] += 1
             save()
-            progress.update(row)
+            progress.run_finished(progress_run(row))
 
         try:
             if seeds and serial:
@@ -159,72 +160,15 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
     click.echo(format_sweep(report))
 
 
-class SweepProgress:
-    """The sweep's progress: done, successes, rollouts per minute, the time left.
-
-    On a terminal a ``click.progressbar`` (one line, redrawn; its status after the bar, the
-    failures printed above it as they come); otherwise (a log file, CI) a plain line per
-    finished rollout. The rate counts only the rollouts of this session (not a resumed
-    report's): rate = 60 · new / elapsed per minute, time left = (total − done) / rate."""
-
-    def __init__(self, total: int, done: int = 0, successes: int = 0, file=None) -> None:
-        self.total = total
-        self.done = done
-        self.successes = successes
-        self.file = file or sys.stdout
-        self.t0 = time.perf_counter()
-        self.new = 0  # rollouts finished in this session
-        self._bar: Any = None
-
-    def __enter__(self) -> SweepProgress:
-        if getattr(self.file, "isatty", lambda: False)():
-            self._bar = click.progressbar(length=self.total, label="sweep", file=self.file, show_eta=False,
-                                          show_percent=False, show_pos=True, item_show_func=lambda _: self.status())
-            self._bar.__enter__()
-            if self.done:
-                self._bar.update(self.done)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._bar is not None:
-            self._bar.__exit__(*exc)
-
-    def rate(self) -> float | None:
-        """Rollouts per minute in this session."""
-        dt = time.perf_counter() - self.t0
-        return 60.0 * self.new / dt if self.new and dt > 0 else None
-
-    def status(self) -> str:
-        rate = self.rate()
-        left = self.total - self.done
-        eta = f", {_duration(60.0 * left / rate)} left" if rate and left > 0 else ""
-        per = f", {rate:.1f} rollouts/min" if rate else ""
-        return f"{self.successes} succeeded{per}{eta}"
-
-    def update(self, row: dict[str, Any]) -> None:
-        finished = row["outcome"] != "lost"
-        self.done += finished
-        self.new += 1
-        self.successes += bool(row["ok"])
-        what = {"ok": "ok  ", "failed": "FAIL", "unreachable": "out of reach", "rejected": "no layout",
-                "error": "ERROR", "lost": "LOST"}[row["outcome"]]
-        line = f"[{self.done}/{self.total}] {what} seed {row['seed']} ({row['wall_s']:.1f} s)"
-        if row["outcome"] != "ok":
-            line += f": {row.get('step') or ''}{': ' if row.get('step') else ''}{row.get('reason')}"
-        if self._bar is not None:
-            if row["outcome"] != "ok":  # failures above the bar, as they come
-                click.echo("\r\033[K" + line, file=self.file)
-            self._bar.update(int(finished), row)
-            return
-        click.echo(f"{line} — {self.status()}", file=self.file)
-
-
-def _duration(s: float) -> str:
-    if s < 90:
-        return f"{s:.0f} s"
-    if s < 5400:
-        return f"{s / 60:.0f} min"
-    return f"{s / 3600:.1f} h"
+def progress_run(row: dict[str, Any]) -> dict[str, Any]:
+    """A rollout's row as the sweep's progress display shows a run
+    (:class:`fondue_cli.commands.progress.SweepProgress`): ok, seed, what happened, why."""
+    where = f" at '{row['step']}'" if row.get("step") else ""
+    what = {"ok": "ok", "failed": f"failed{where}", "unreachable": f"out of reach{where} (not counted)",
+            "rejected": "no sensible kitchen (not rolled out)", "error": f"error{where}",
+            "lost": "lost with its worker (resume to run it again)"}[row["outcome"]]
+    return {"ok": bool(row["ok"]), "seed": row["seed"], "perturbation": f"{what}, {row['wall_s']:.1f} s",
+            "reason": row.get("reason")}
 
 
 def format_sweep(report: dict) -> str:
@@ -278,6 +222,7 @@ def format_values(values: dict[str, float]) -> str:
 def replay(path: str, seed: int, *, fidelity: str, vary: tuple[str, ...], controller: str | None,
            log_file: str | None, plot_file: str | None, report_file: str | None) -> None:
     """`fondue run RECIPE --perturb-seed S`: rollout S of a sweep, exactly, with its report."""
+    from fondue_cli.commands.progress import RecipeProgress
     from fondue_cli.recipe.report import format_recipe_summary
     from fondue_cli.sweep.rollout import rollout
     from fondue_cli.task.recipe import load_recipe
@@ -287,14 +232,9 @@ def replay(path: str, seed: int, *, fidelity: str, vary: tuple[str, ...], contro
     recipe = load_recipe(path)
     space = perturbation_space(recipe, vary)
 
-    def progress(kind: str, message: str, fraction: float | None) -> None:
-        if kind == "start":
-            click.echo(f"  {message}")
-        elif kind == "fail":
-            click.echo(f"      failed: {message}")
-
     click.echo(f"rollout {seed} of a sweep of '{recipe.name}' ({fidelity}):")
-    out = rollout(recipe, space, seed, fidelity, controller, log_file=log_file, progress=progress)
+    with RecipeProgress() as shown:  # as `fondue run RECIPE` shows a run
+        out = rollout(recipe, space, seed, fidelity, controller, log_file=log_file, progress=shown)
     row = out.row
     click.echo(format_values(row["values"]))
     if out.report is not None:

@@ -7,6 +7,8 @@ it, on the same ``message_log_time`` timeline:
 * ``/fondue/ARM/planned_path`` and ``/fondue/ARM/measured_path``: LineStrips3D in ``world``;
 * ``/fondue/scene/NAME``: the scene objects (Boxes3D, Ellipsoids3D, Cylinders3D) in ``world``;
 * ``/fondue/ARM/torque_fraction``: τ_i / τ_max,i per joint with the ±1 limits as series;
+* ``/fondue/ARM/robot``: the arm itself, its URDF's link meshes at its base, moved by the
+  logged joint states (:mod:`fondue_cli.logs.arms_view`);
 
 and a blueprint: the 3-D scene on the left; tracking error, torques against limits and
 temperature plots on the right, the event log below. ``--rrd`` writes all of it to a file
@@ -27,6 +29,7 @@ from fondue_cli.errors import Diagnostic, FondueError
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs import channels as ch
 from fondue_cli.output.atomic import atomic_path
+from fondue_cli.quiet import quiet_rerun
 from fondue_cli.robot import panda
 
 TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every message on
@@ -35,6 +38,7 @@ ARM_COLORS = ((255, 140, 0), (148, 103, 189), (23, 190, 207), (140, 86, 75))
 
 def blueprint(arms: list[str], sensors: list[str]):
     """The layout: 3-D scene | tracking error / torques vs limits / temperature; events."""
+    quiet_rerun()  # before the SDK is imported: no analytics banner (fondue_cli/quiet.py)
     import rerun.blueprint as rrb
 
     error = [f"/arms/{a}/tracking_error/position" for a in arms]
@@ -42,7 +46,8 @@ def blueprint(arms: list[str], sensors: list[str]):
     temperature = [f"/sensors/{s}/temperature" for s in sensors] or ["/sensors/**"]
     scene = ["/tf/**", "/tf_static/**", "/fondue/scene/**"]
     for a in arms:
-        scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path"]
+        scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path",
+                  f"/fondue/{a}/robot/**"]
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
@@ -71,6 +76,7 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
     loader reads only whole, CRC-checked chunks. Returns what was added (arms, sensors,
     points per path) for the command to print.
     """
+    quiet_rerun()  # before the SDK is imported: no analytics banner (fondue_cli/quiet.py)
     import rerun as rr
 
     from fondue_cli.logs.info import check_file, read_info
@@ -104,6 +110,8 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
                 rec.spawn(default_blueprint=bp)
             rec.log_file_from_path(str(src_for_rerun))
             added = _extras(rec, data)
+            added["arm_links"] = _arms(rec, data, Path(tmpdir or stack.enter_context(tempfile.TemporaryDirectory(
+                prefix="fondue-view-"))))
             try:
                 rec.flush(timeout_sec=120.0 if rrd is not None else 20.0)
             except Exception as err:
@@ -120,7 +128,21 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
             shutil.rmtree(tmpdir, ignore_errors=True)
 
 
+def _arms(rec, data, directory: Path) -> dict[str, list[str]]:
+    """Each arm with joint states drawn from the URDF, moving with them (:mod:`.arms_view`)."""
+    from fondue_cli.logs.arms_view import display_urdf, log_arm
+
+    urdf = display_urdf(directory)
+    out = {}
+    for name, a in data.arms.items():
+        if len(a.t):
+            ns = data.start_ns + np.round(a.t * 1e9).astype(np.int64)
+            out[name] = log_arm(rec, urdf, name, ch.base_frame(name), ns, a.q, TIMELINE)["links"]
+    return out
+
+
 def _extras(rec, data) -> dict:
+    quiet_rerun()
     import rerun as rr
 
     world = rr.CoordinateFrame(ch.WORLD)

@@ -11,6 +11,7 @@ recipe: the arms are held still and the result says which step failed and why.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,7 +25,9 @@ from fondue_cli.geometry import quaternion as quat
 from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
-from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance
+from fondue_cli.recipe import grasps
+from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance, reached_objects
+from fondue_cli.recipe.progress import Gauge, Progress
 from fondue_cli.recipe.world import RecipeWorld
 from fondue_cli.run.kinematic import follow_plan
 from fondue_cli.run.loop import arm_models, run_plan
@@ -48,6 +51,9 @@ class StepResult:
     reason: str | None = None
     attempts: int = 1
     run: RunResult | None = None  # for motions
+    #: candidate grasps chosen by this motion: (arm, object.frame, the candidate's index and
+    #: turn in degrees (None for an extra pose), its margin μ)
+    grasps: list[tuple[str, str, int, float | None, float]] = field(default_factory=list)
     wall_end_s: float = 0.0  # wall time from the recipe's start to this step's end (s)
 
 
@@ -67,20 +73,22 @@ class RecipeResult:
 class RecipeRunner:
     """Runs a recipe on a :class:`RecipeWorld`.
 
-    ``progress(kind, message, fraction)`` is called for people (step started / finished,
-    wait progress); ``log`` (a :class:`~fondue_cli.recipe.log.RecipeLog`) records it all.
+    ``progress(event)`` is called for people with a :class:`~fondue_cli.recipe.progress.Progress`
+    (a top-level step started / finished, a wait's or a repeat's progress towards its
+    condition, a failure), between control phases, never inside a control cycle; ``log`` (a
+    :class:`~fondue_cli.recipe.log.RecipeLog`) records it all.
     """
 
     def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
                  model_error: float = 0.0, seed: int = 0,
-                 progress: Callable[[str, str, float | None], None] | None = None,
+                 progress: Callable[[Progress], None] | None = None,
                  log=None, fidelity: str = "physics") -> None:
         self.recipe = recipe
         self.world = world
         self.controller = controller
         self.model_error = model_error
         self.seed = seed
-        self.progress = progress or (lambda kind, message, fraction: None)
+        self.progress = progress or (lambda event: None)
         self.log = log
         #: physics: every motion tracked in PyBullet at 1 kHz (run_plan); kinematic: the arms
         #: put on the planned joints (fondue_cli.run.kinematic.follow_plan)
@@ -91,6 +99,11 @@ class RecipeRunner:
         self.t0 = world.time
         self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
         self._w0 = time.perf_counter()  # the recipe's start (wall clock), set again by run()
+        #: every scoring of candidate grasps: (step path, arm, the candidates scored)
+        self.candidates: list[tuple[str, str, list[grasps.Candidate]]] = []
+        self._chosen: list[tuple[str, grasps.Candidate]] = []
+        self._index = 0  # the top-level step running (1-based), for the progress events
+        self._top: rc.Step | None = None
 
     # ------------------------------------------------------------------ the world's state
 
@@ -119,7 +132,8 @@ class RecipeRunner:
     def run(self, from_step: int = 0) -> RecipeResult:
         w0 = self._w0 = time.perf_counter()
         try:
-            for step in self.recipe.steps[from_step:]:
+            for i, step in enumerate(self.recipe.steps[from_step:], start=from_step + 1):
+                self._index, self._top = i, step
                 if not self._run_with_retries(step):
                     break
         finally:
@@ -127,20 +141,28 @@ class RecipeRunner:
             self.result.sim_s = self.world.time - self.t0
         return self.result
 
+    def _event(self, kind: str, step: rc.Step, **kw) -> None:
+        self.progress(Progress(kind, self._index, len(self.recipe.steps), step.path, step.name,
+                               self.world.time - self.t0, **kw))
+
     def _run_with_retries(self, step: rc.Step) -> bool:
         attempt = 0
+        top = step is self._top
         while True:
             attempt += 1
-            self.progress("start", f"{step.path} {step.name}", None)
+            if top:
+                self._event("step", step, attempt=attempt)
             t0 = self.world.time
             label = f"{step.path} {step.name}"
             if self.log is not None:
                 self.log.step_started(t0, label)
+            self._chosen = []
             try:
                 ok, reason, run = self._run(step)
             except ExpressionError as err:  # a condition with no value now (division by zero, ...)
                 ok, reason, run = False, str(err), None
             res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run,
+                             [(arm, c.frame, c.index, c.turn_deg, c.margin) for arm, c in self._chosen],
                              time.perf_counter() - self._w0)
             self.result.steps.append(res)
             self._note_temperature()
@@ -148,9 +170,10 @@ class RecipeRunner:
                 self.log.temperatures(self.result.temperatures)
                 self.log.step_finished(self.world.time, label, ok, reason)
             if ok:
-                self.progress("done", f"{step.path} {step.name} ({res.duration_s:.1f} s)", None)
+                if top:
+                    self._event("done", step, duration_s=res.duration_s, attempt=attempt)
                 return True
-            self.progress("fail", f"{step.path} {step.name}: {reason}", None)
+            self._event("fail", step, duration_s=res.duration_s, reason=reason, attempt=attempt)
             if attempt > step.retries or (run is not None and run.outcome.stop is Stop.COLLISION):
                 self.result.ok = False
                 self.result.stopped = True
@@ -165,7 +188,7 @@ class RecipeRunner:
             why = self.world.gripper(arm, step.action, step.width, step.force, step.target)
             return why is None, why, None
         if isinstance(step, rc.WaitStep):
-            return self._wait(step.until, step.timeout, step.name)
+            return self._wait(step)
         if isinstance(step, rc.CheckStep):
             env = self.env()
             if step.condition.evaluate(env):
@@ -178,20 +201,31 @@ class RecipeRunner:
 
     def _move(self, step: rc.MoveStep) -> tuple[bool, str | None, RunResult | None]:
         starts = self.arm_poses()
-        diags = Diagnostics(step.file)
-        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True)
-        if task is None:
-            return False, "; ".join(d.message for d in diags.items[:3]), None
-        task = _with_every_arm(task, starts, self.recipe.scene.bases)
         q_now = arm_joints(self.world)
-        key = self._plan_key(step, q_now)
-        try:
-            plan = self._plans.get(key)
+        frames = dict(self.world.frames)
+        choose = self._to_choose(step, starts)
+        if choose:
+            combos, why = self._score_candidates(step, choose, starts, q_now)
+            if not combos:
+                return False, why, None
+            plan = None
+            for combo in combos:
+                frames = {**self.world.frames, **{c.frame: c.pose for c in combo}}
+                plan, why = self._plan(step, starts, q_now, frames)
+                if plan is not None:
+                    break
             if plan is None:
-                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
-                plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
-        except FondueError as err:
-            return False, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4]), None
+                return False, why, None
+            self.world.frames.update({c.frame: c.pose for c in combo})
+            self._chosen = [(arm, c) for arm, c in zip(choose, combo)]
+            for arm, c in self._chosen:
+                self._event("grasp", step, note=f"arm '{arm}' takes {grasps.describe(c)} (margin {c.margin:.2f})")
+        else:
+            plan, why = self._plan(step, starts, q_now, frames)
+            if plan is None:
+                return False, why, None
+        self.world.reaching = {(self.world.arm_names.index(arm), obj) for arm, obj in
+                               reached_objects(plan.task, step.body) if arm in self.world.arm_names}
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
         if self.fidelity == "kinematic":
             run = follow_plan(plan, self.world, self.models, sink=sink, model_error=self.model_error)
@@ -203,7 +237,71 @@ class RecipeRunner:
             return False, run.reason, run
         return True, None, run
 
-    def _plan_key(self, step: rc.MoveStep, q_now: dict[str, np.ndarray]) -> tuple:
+    def _plan(self, step: rc.MoveStep, starts: dict[str, m.Pose], q_now: dict[str, np.ndarray],
+              frames: dict[str, tuple[np.ndarray, np.ndarray]]) -> tuple[Plan | None, str | None]:
+        """The step's whole-arm plan from the arms' joints now, with ``frames`` chosen (or
+        None and why not)."""
+        diags = Diagnostics(step.file)
+        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True, frames=frames)
+        if task is None:
+            return None, "; ".join(d.message for d in diags.items[:3])
+        task = _with_every_arm(task, starts, self.recipe.scene.bases)
+        key = self._plan_key(step, q_now, frames)
+        try:
+            plan = self._plans.get(key)
+            if plan is None:
+                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
+        except FondueError as err:
+            return None, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4])
+        return plan, None
+
+    def _to_choose(self, step: rc.MoveStep, starts: dict[str, m.Pose]) -> dict[str, str]:
+        """arm -> ``object.frame`` for every arm whose goal is a frame with candidates that is
+        to be chosen now: the object is in no hand, and the arm is not already at the frame's
+        chosen pose (backing away from where it let go keeps the choice)."""
+        held = {h.name for h in self.world.held.values()}
+        out = {}
+        for arm, frame in rc.goal_frames(step.body).items():
+            if not rc.candidates_of(self.recipe, frame) or frame.split(".")[0] in held:
+                continue
+            if frame in self.world.frames and arm in starts:
+                p, _ = self.world.frame_pose(frame)
+                if np.linalg.norm(starts[arm].position - p) <= grasps.AT_FRAME_M:
+                    continue
+            out[arm] = frame
+        return out
+
+    def _score_candidates(self, step: rc.MoveStep, choose: dict[str, str], starts: dict[str, m.Pose],
+                          q_now: dict[str, np.ndarray]) -> tuple[list[tuple[grasps.Candidate, ...]], str | None]:
+        """The combinations of candidates to plan, best first (at most MAX_PLANNED), or none
+        and why (grasps.py)."""
+        per_arm = []
+        for arm, frame in choose.items():
+            poses = rc.candidates_of(self.recipe, frame)
+            scored = []
+            for index, pose in enumerate(poses):
+                frames = {**self.world.frames, frame: pose}
+                diags = Diagnostics(step.file)
+                task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True,
+                                      frames=frames)
+                scene = None
+                if task is not None:
+                    task = _with_every_arm(task, starts, self.recipe.scene.bases)
+                    scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                scored.append(grasps.score(frame, index, pose, poses[0], arm, task, diags, self.models,
+                                           q_now, scene))
+            self.candidates.append((step.path, arm, scored))
+            good = grasps.ranked(scored)
+            if not good:
+                shown = "; ".join(f"{grasps.describe(c)}: {c.reason}" for c in scored[:3])
+                return [], f"arm '{arm}' can take none of the {len(scored)} candidates of {frame} ({shown})"
+            per_arm.append(good)
+        combos = sorted(itertools.product(*per_arm), key=lambda cs: max(grasps.rank_key(c) for c in cs))
+        return combos[:grasps.MAX_PLANNED], None
+
+    def _plan_key(self, step: rc.MoveStep, q_now: dict[str, np.ndarray],
+                  frames: dict[str, tuple[np.ndarray, np.ndarray]]) -> tuple:
         """What a motion's plan depends on: the step, where the arms are (to 1e-5 rad) and
         where the objects are and what the hands hold (to 0.01 mm). A repeated step from the
         same place in the same kitchen (a stirring round) reuses its plan: its start differs
@@ -212,10 +310,14 @@ class RecipeRunner:
         objects = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5)))
                         for name, (p, q) in sorted(self.world.poses.items()))
         held = tuple(sorted((i, h.name) for i, h in self.world.held.items()))
-        return (step.path, arms, objects, held)
+        chosen = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5))) for name, (p, q) in sorted(frames.items()))
+        return (step.path, arms, objects, held, chosen)
 
-    def _wait(self, until, timeout: float, name: str) -> tuple[bool, str | None, None]:
+    def _wait(self, step: rc.WaitStep) -> tuple[bool, str | None, None]:
+        until, timeout = step.until, step.timeout
         t0 = self.world.time
+        gauge = Gauge(until)
+        gauge.start(self.env())
         while not until.evaluate(self.env()):
             waited = self.world.time - t0
             if waited >= timeout:
@@ -226,18 +328,25 @@ class RecipeRunner:
             dt = POUR_STEP_S if pouring else WAIT_STEP_S
             self.world.fast_forward(min(dt, timeout - waited))
             self._note_temperature()
-            self.progress("wait", name, min(1.0, (self.world.time - t0) / timeout))
+            frac, a, b = gauge.read(self.env())
+            self._event("wait", step, fraction=frac, value=a, target=b, quantity=gauge.quantity,
+                        waited_s=self.world.time - t0, timeout_s=timeout)
         return True, None, None
 
     def _repeat(self, step: rc.RepeatStep) -> tuple[bool, str | None, None]:
         t0 = self.world.time
         rounds = 0
+        gauge = Gauge(step.until)
+        gauge.start(self.env())
         while True:
             for sub in step.steps:
                 if not self._run_with_retries(sub):
                     return False, self.result.reason, None
                 self.result.stopped = False  # the repeat decides
             rounds += 1
+            frac, a, b = gauge.read(self.env()) if gauge else (None, None, None)
+            self._event("round", step, rounds=rounds, times=step.times, fraction=frac, value=a, target=b,
+                        quantity=gauge.quantity, waited_s=self.world.time - t0, timeout_s=step.timeout)
             if step.until is not None and step.until.evaluate(self.env()):
                 return True, None, None
             if step.times is not None and rounds >= step.times:

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -47,8 +48,8 @@ class ModelThermometer:
 class SerialThermometer:
     name = "serial"
 
-    def __init__(self, port: str) -> None:
-        self.probe = Probe(port)
+    def __init__(self, port: str, clock: Callable[[], float] | None = None) -> None:
+        self.probe = Probe(port) if clock is None else Probe(port, clock=clock)
         self.probe.open()
         self.reads = 0
 
@@ -71,7 +72,7 @@ class FirmwareThermometer(SerialThermometer):
         self.pot = pot
         self.sim = SimProbe(build(), temperature=pot.temperature)
         try:
-            super().__init__(self.sim.port)
+            super().__init__(self.sim.port, clock=self.sim.clock)  # timeouts in the Nano's time
         except BaseException:
             self.sim.kill()
             raise

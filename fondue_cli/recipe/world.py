@@ -90,6 +90,12 @@ class RecipeWorld(SimBackend):
                       ((o.name, o) for o in objs)}
         self.movable = {n for n, o in scene.objects.items() if o.mass > 0}
         self.held: dict[int, Held] = {}
+        #: frames chosen among an object's candidates (``object.frame`` -> pose in the
+        #: object frame): a grasp checks the hand against the chosen one
+        self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        #: (arm index, object) whose contact with that arm's hand and fingers the motion now
+        #: running may make (it reaches for the object): the clearance watch leaves it out
+        self.reaching: set[tuple[int, str]] = set()
         self.state = WorldState()
         for n, o in scene.objects.items():
             self.state.contents[n] = {k: float(e.evaluate(env)) for k, e in o.contents.items()}
@@ -274,7 +280,7 @@ class RecipeWorld(SimBackend):
         R = quat.to_matrix(q)
         if not frame:
             return p.copy(), R
-        fp, fq = self.scene.objects[name].frames[frame]
+        fp, fq = self.frames.get(target, self.scene.objects[name].frames[frame])
         return p + R @ fp, R @ quat.to_matrix(fq)
 
     def _move_fingers(self, arm: int, target: float, force: float) -> None:
@@ -297,6 +303,18 @@ class RecipeWorld(SimBackend):
             self.physics_steps += 1
             self._time_offset += self.dt
             self._after_step(self.dt)
+
+    def _ignored(self, arm: int, other: int, link: int) -> bool:
+        """The clearance watch leaves out, beside the base on the table, an object in this
+        arm's hand (it touches it everywhere) and the hand and fingers (links from the flange
+        on, 7+) with an object the motion reaches for."""
+        if super()._ignored(arm, other, link):
+            return True
+        name = self.objects.get(other)
+        if name is None:
+            return False
+        held = self.held.get(arm)
+        return (held is not None and held.name == name) or (link >= 7 and (arm, name) in self.reaching)
 
     def _set_collisions(self, arm: int, obj: str, enable: bool) -> None:
         body = self.bodies.get(obj)
@@ -427,6 +445,7 @@ def snapshot(world: RecipeWorld) -> dict:
                  for h in world.held.values()},
         "contents": world.state.contents,
         "spilled": world.state.spilled,
+        "frames": {n: {"position": p.tolist(), "orientation": q.tolist()} for n, (p, q) in world.frames.items()},
         "pots": {n: {"temperature": p.temperature, "contents": {k: [c.mass, c.c] for k, c in p.contents.items()}}
                  for n, p in world.state.pots.items()},
     }
@@ -450,6 +469,8 @@ def restore(world: RecipeWorld, snap: dict) -> None:
         world._set_collisions(i, h["object"], False)
     world.state.contents = {k: dict(v) for k, v in snap["contents"].items()}
     world.state.spilled = dict(snap["spilled"])
+    world.frames = {n: (np.array(f["position"], float), np.array(f["orientation"], float))
+                    for n, f in snap.get("frames", {}).items()}  # chosen candidates (a state written before: none)
     for n, pd in snap["pots"].items():
         pot = world.state.pots[n]
         pot.temperature = pd["temperature"]

@@ -61,7 +61,7 @@ def run_in_sim(task: tm.Task, controller: str | None = None, *, gui: bool = Fals
                model_error: float = 0.0, seed: int = 0, sink: McapSink | None = None,
                log_file: str | None = None) -> FinishedRun:
     """The task on simulated Pandas (the task's objects in the world); the result and report."""
-    specs = [ArmSpec(name, arm.base_position, arm.base_orientation) for name, arm in task.arms.items()]
+    specs = [ArmSpec(name, arm.base_position, arm.base_orientation, robot=arm.robot) for name, arm in task.arms.items()]
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
         result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)
@@ -82,7 +82,7 @@ def finish(done: FinishedRun, sink: McapSink | None, *, log_file: str | None = N
     if plot_file:
         from fondue_cli.logs.plot import plot_run  # lazy: the log readers (mcap, protobuf), ~60 ms, for --plot only
 
-        plot_run(result.record, result.plan, plot_file)
+        plot_run(result.record, result.plan, plot_file, seen=result.clearance_seen)
     echo(format_summary(report))
     if report_file:
         write_text(report_file, json.dumps(report, indent=2) + "\n")

@@ -32,6 +32,7 @@ from typing import Any
 
 from fondue_cli.backends.sim import pb  # PyBullet, imported without its banner
 from fondue_cli.errors import FondueError
+from fondue_cli.recipe.progress import Progress
 from fondue_cli.recipe.runner import RecipeResult, RecipeRunner
 from fondue_cli.recipe.thermometer import ModelThermometer, OffThermometer
 from fondue_cli.recipe.world import RecipeWorld
@@ -90,7 +91,7 @@ def _failed_step(result: RecipeResult):
 
 def rollout(recipe: Recipe, space: dict[str, Distribution], seed: int, fidelity: str = "physics",
             controller: str | None = None, *, log_file: str | None = None,
-            progress: Callable[[str, str, float | None], None] | None = None) -> Rollout:
+            progress: Callable[[Progress], None] | None = None) -> Rollout:
     """Rollout ``seed`` of ``recipe`` under the perturbations ``space``; never raises for a
     failing recipe (FondueError only when the world cannot be built, e.g. the fidelity)."""
     w0 = time.perf_counter()

@@ -19,7 +19,7 @@ from fondue_cli.geometry import quaternion as quat
 from fondue_cli.robot import panda
 from fondue_cli.task import model as m
 from fondue_cli.task.poses import read_orientation, relative_object
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, YSeq
 
 SENSES = ("eq", "le", "ge")
@@ -29,17 +29,28 @@ WINDOW_KEYS = ("during", "during_s")
 CONSTRAINT_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # constraint type: (required keys, optional keys) besides type/arm/arms/name
     "via": ((), TIME_KEYS + ("position", "velocity", "axes", "sense", "relative_to")),
-    "approach": (("axis", "distance"), TIME_KEYS + ("straight",)),
+    "approach": (("axis", "distance"), TIME_KEYS + ("straight", "relative_to")),
     "halfspace": (("normal", "offset"), WINDOW_KEYS),
     "box": ((), WINDOW_KEYS + ("position_min", "position_max", "speed_max")),
     "meet": ((), TIME_KEYS + ("offset", "velocity")),
     "keep_out": ((), WINDOW_KEYS + ("center", "radius", "relative_to", "around", "clearance", "point")),
     "separation": (("distance",), WINDOW_KEYS),
-    "orientation_via": (("orientation",), TIME_KEYS),
+    "orientation_via": (("orientation",), TIME_KEYS + ("relative_to",)),
     "linear": (("terms", "sense", "rhs"), ()),
 }
 TWO_ARM_TYPES = ("meet", "separation")
 MULTI_ARM_TYPES = ("linear",)
+QUANTITIES = ("position", "velocity")  # what a term of a `linear` constraint weighs
+LINEAR_TERM_KEYS = Keys(("arm", "quantity", "weights"), TIME_KEYS)
+
+
+def constraint_keys(ctype: str) -> Keys:
+    """All keys of a constraint of type ``ctype``: its own (:data:`CONSTRAINT_KEYS`), ``type``,
+    ``name``, and the arm it binds (``arm``; ``arms`` for two arms; none for ``linear``, whose
+    terms name theirs)."""
+    required, optional = CONSTRAINT_KEYS[ctype]
+    arm_keys = ("arms",) if ctype in TWO_ARM_TYPES else () if ctype in MULTI_ARM_TYPES else ("arm",)
+    return Keys(("type",) + required + arm_keys, optional + ("name",))
 
 
 class ConstraintReader:
@@ -158,15 +169,11 @@ class ConstraintReader:
         if ctype is None:
             return None
         what = f"constraints[{index}] ({ctype})"
-        required, optional = CONSTRAINT_KEYS[ctype]
-        arm_keys = ("arms",) if ctype in TWO_ARM_TYPES else () if ctype in MULTI_ARM_TYPES else ("arm",)
-        cm = r.mapping(node, what, required=("type",) + required + arm_keys,
-                       optional=optional + ("name",))
+        keys = constraint_keys(ctype)
+        cm = r.mapping(node, what, *keys)
         if cm is None:
             return None
-        if ctype not in TWO_ARM_TYPES + MULTI_ARM_TYPES and "arms" in cm:
-            pass  # reported as unknown key by mapping(); keep going
-        arm = self._arm_name(cm.get("arm"), f"{what}.arm", arms) if "arm" in arm_keys else None
+        arm = self._arm_name(cm.get("arm"), f"{what}.arm", arms) if "arm" in keys.required else None
         label = r.string(cm.get("name"), f"{what}.name") if "name" in cm else None
         base = dict(index=index, mark=cm.mark, name=label)
         build = getattr(self, f"_c_{ctype}")
@@ -228,8 +235,12 @@ class ConstraintReader:
         if axis is not None and np.linalg.norm(axis) < 1e-9:
             r.error(f"{what}.axis has zero length", cm.get("axis"), "give the direction the arm arrives from")
             axis = None
-        if t is None or distance is None or straight is None or arm is None or axis is None or self.K is None:
+        rel = relative_object(self.r, cm, what, self.objects)
+        if (t is None or distance is None or straight is None or arm is None or axis is None or self.K is None
+                or rel is False):
             return None
+        if rel is not None:  # the axis in that object's (or frame's) axes
+            axis = quat.to_matrix(rel.orientation) @ axis
         k, tk = t
         if k == self.K - 1 and distance > 0:
             r.error(f"{what} binds at the last knot, where the arm must already be at its goal",
@@ -425,8 +436,11 @@ class ConstraintReader:
     def _c_orientation_via(self, cm: YMap, what, arm, base, arms, system):
         t = self._time(cm, what)
         q = read_orientation(self.r, cm.get("orientation"), f"{what}.orientation")
-        if t is None or q is None or arm is None:
+        rel = relative_object(self.r, cm, what, self.objects)
+        if t is None or q is None or arm is None or rel is False:
             return None
+        if rel is not None:  # q_world = q_rel ⊗ q, as a goal's orientation relative to it
+            q = quat.multiply(rel.orientation, q)
         k, tk = t
         return m.OrientationVia(**base, arm=arm, k=k, t=tk, orientation=q)
 
@@ -443,13 +457,13 @@ class ConstraintReader:
             ok = False
         for i, item in enumerate(seq or []):
             tw = f"{what}.terms[{i}]"
-            tm = r.mapping(item, tw, required=("arm", "quantity", "weights"), optional=TIME_KEYS)
+            tm = r.mapping(item, tw, *LINEAR_TERM_KEYS)
             if tm is None:
                 ok = False
                 continue
             name = self._arm_name(tm.get("arm"), f"{tw}.arm", arms)
             t = self._time(tm, tw)
-            qty = r.string(tm.get("quantity"), f"{tw}.quantity", ("position", "velocity"))
+            qty = r.string(tm.get("quantity"), f"{tw}.quantity", QUANTITIES)
             wnode = tm.get("weights")
             if isinstance(wnode, YSeq) and len(wnode) and isinstance(wnode.items[0], YSeq):
                 W = r.matrix(wnode, f"{tw}.weights")

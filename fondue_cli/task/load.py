@@ -20,17 +20,18 @@ import numpy as np
 
 from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.robot import panda
+from fondue_cli.robot.model import limits_of
 from fondue_cli.task import model as m
 from fondue_cli.task.constraints import ConstraintReader
-from fondue_cli.task.poses import read_contacts, read_objects, read_orientation, read_pose
+from fondue_cli.task.poses import MAX_CLEARANCE, read_contacts, read_objects, read_orientation, read_pose
 from fondue_cli.task.reach import check_reach as reach
 from fondue_cli.task.reach import home_pose
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
 FORMAT_VERSION = 1
 SYSTEMS = ("double_integrator", "single_integrator")
-ROBOTS = ("panda",)
+ROBOTS = panda.ROBOTS  # panda, fr3: the same kinematics, their own joint limits
 PRIORITIES = ("position", "orientation", "none")
 DEFAULT_DT = 0.001
 DEFAULT_KNOT_DT = 0.01
@@ -38,6 +39,20 @@ DEFAULT_CONTROL_WEIGHT = 1e-6
 MAX_KNOTS = 100_001
 MAX_HORIZON = 1000  # control steps of the mpc horizon (1 s at 1 kHz)
 MAX_SAMPLES = 10_000_001  # control samples of one motion (10 000 s at 1 kHz)
+MAX_BANDWIDTH = 200.0  # rad/s: tracking.bandwidth of a 1 kHz loop
+
+# The keys of each mapping (docs/task-format.md); the JSON Schemas are made from them.
+TASK_KEYS = Keys(("fondue", "duration", "arms"),
+                 ("name", "dt", "system", "planner", "constraints", "tracking", "objects", "allow_contact"))
+#: a recipe's motion step: the scene gives the objects, the recipe the version
+MOTION_KEYS = Keys(("duration", "arms"),
+                   ("name", "dt", "system", "planner", "constraints", "tracking", "allow_contact"))
+PLANNER_KEYS = Keys((), ("knot_dt", "control_weight", "clearance"))
+ARM_KEYS = Keys(("goal",), ("robot", "base", "start", "address"))
+BASE_KEYS = Keys(("position",), ("orientation",))
+STEP_ARM_KEYS = Keys(("goal",))  # an arm of a recipe's motion: the scene places it, it starts where it is
+TRACKING_KEYS = Keys((), ("controller", "priority", "horizon", "max_position_error", "max_orientation_error",
+                          "bandwidth", "posture", "integral"))
 
 
 def load_task(path: str | Path, check_reach: bool = True) -> m.Task:
@@ -88,6 +103,7 @@ class _TaskBuilder:
         self.arm_names: list[str] = []
         self.arms: dict[str, m.Arm] = {}  # the arms and constraints that could be read
         self.constraints: list[m.Constraint] = []
+        self.robots: list[str] = ["panda"]  # the arms' robots: the posture must be in each one's range
 
     # -- top level -------------------------------------------------------------------------
 
@@ -95,15 +111,9 @@ class _TaskBuilder:
         r = self.r
         ctx = self.context
         if ctx is None:
-            top = r.mapping(
-                root, "the task file", required=("fondue", "duration", "arms"),
-                optional=("name", "dt", "system", "planner", "constraints", "tracking", "objects",
-                          "allow_contact"),
-            )
+            top = r.mapping(root, "the task file", *TASK_KEYS)
         else:  # a recipe's motion step: the scene gives objects and bases, the recipe defaults
-            top = r.mapping(root, "the motion", required=("duration", "arms"),
-                            optional=("name", "dt", "system", "planner", "constraints", "tracking",
-                                      "allow_contact"))
+            top = r.mapping(root, "the motion", *MOTION_KEYS)
             if top is not None:
                 top = YMap(top.mark, {**{k: v for k, v in ctx.defaults.items() if k not in top},
                                       **top.entries}, dict(top.key_marks))
@@ -129,6 +139,8 @@ class _TaskBuilder:
         constraints = self.constraints = reader.read(top.get("constraints"), arms, system)
         if arms is not None:
             reader.check_ends(arms, constraints)
+        if arms:
+            self.robots = sorted({a.robot for a in arms.values()})
         tracking = self._tracking(top.get("tracking"))
         allowed = read_contacts(r, top.get("allow_contact"), self.objects, self.arm_names) \
             if "allow_contact" in top else ()
@@ -145,14 +157,15 @@ class _TaskBuilder:
         r = self.r
         if node is None:
             return DEFAULT_KNOT_DT, DEFAULT_CONTROL_WEIGHT, None
-        pm = r.mapping(node, "planner", optional=("knot_dt", "control_weight", "clearance"))
+        pm = r.mapping(node, "planner", *PLANNER_KEYS)
         if pm is None:
             return None, None, None
         knot_dt = (r.number(pm.get("knot_dt"), "planner.knot_dt", positive=True, unit="s")
                    if "knot_dt" in pm else DEFAULT_KNOT_DT)
         weight = (r.number(pm.get("control_weight"), "planner.control_weight", positive=True)
                   if "control_weight" in pm else DEFAULT_CONTROL_WEIGHT)
-        clearance = (r.number(pm.get("clearance"), "planner.clearance", lo=0.0, hi=0.5, unit="m")
+        clearance = (r.number(pm.get("clearance"), "planner.clearance", lo=0.0, hi=MAX_CLEARANCE,
+                              unit="m")
                      if "clearance" in pm else None)
         return knot_dt, weight, clearance
 
@@ -241,15 +254,14 @@ class _TaskBuilder:
         what = f"arms.{name}"
         if self.context is not None:
             return self._step_arm(self.context, name, node, key_mark, system)
-        am = r.mapping(node, what, required=("goal",), optional=("robot", "base", "start", "address"))
+        am = r.mapping(node, what, *ARM_KEYS)
         if am is None:
             return None
         address = r.string(am.get("address"), f"{what}.address") if "address" in am else None
         robot = r.string(am.get("robot"), f"{what}.robot", ROBOTS) if "robot" in am else "panda"
         base_p, base_q = np.zeros(3), np.array([1.0, 0, 0, 0])
         if "base" in am:
-            bm = r.mapping(am.get("base"), f"{what}.base", required=("position",),
-                           optional=("orientation",))
+            bm = r.mapping(am.get("base"), f"{what}.base", *BASE_KEYS)
             if bm is None:
                 return None
             base_p = r.vector(bm.get("position"), f"{what}.base.position", unit="m")
@@ -287,7 +299,7 @@ class _TaskBuilder:
         if isinstance(node, YMap) and "base" in node:
             r.error(f"{what}.base: the scene places the arms", node.key_mark("base"), "remove `base`")
             return None
-        am = r.mapping(node, what, required=("goal",))
+        am = r.mapping(node, what, *STEP_ARM_KEYS)
         if am is None:
             return None
         base_p, base_q = ctx.bases[name]
@@ -310,9 +322,7 @@ class _TaskBuilder:
         r = self.r
         if node is None:
             return m.Tracking()
-        tm = r.mapping(node, "tracking", optional=("controller", "priority", "horizon",
-                                                   "max_position_error", "max_orientation_error",
-                                                   "bandwidth", "posture", "integral"))
+        tm = r.mapping(node, "tracking", *TRACKING_KEYS)
         if tm is None:
             return None
         d = m.Tracking()
@@ -328,9 +338,9 @@ class _TaskBuilder:
                       positive=True, unit="rad") if "max_orientation_error" in tm else d.max_orientation_error
         bw = r.number(tm.get("bandwidth"), "tracking.bandwidth", positive=True, unit="rad/s") \
             if "bandwidth" in tm else d.bandwidth
-        if bw is not None and bw > 200.0:
+        if bw is not None and bw > MAX_BANDWIDTH:
             r.error(f"tracking.bandwidth = {bw:g} rad/s is too high for a 1 kHz loop", tm.get("bandwidth"),
-                    "use at most 200 rad/s (the default is 50)")
+                    f"use at most {MAX_BANDWIDTH:g} rad/s (the default is 50)")
             bw = None
         integral = r.number(tm.get("integral"), "tracking.integral", nonnegative=True, unit="rad/s") \
             if "integral" in tm else d.integral
@@ -342,15 +352,19 @@ class _TaskBuilder:
         posture = d.posture
         if "posture" in tm:
             posture = r.vector(tm.get("posture"), "tracking.posture", 7, unit="rad")
-            if posture is not None:
+            wanted = posture if posture is not None else np.asarray(panda.READY_Q)
+            for robot in self.robots:
+                lim = limits_of(robot)  # every arm's robot (panda, fr3) must have the posture in range
                 outside = [i + 1 for i in range(7)
-                           if not panda.Q_MIN[i] <= posture[i] <= panda.Q_MAX[i]]
+                           if not lim.q_min[i] <= wanted[i] <= lim.q_max[i]]
                 if outside:
+                    who = "Panda" if robot == "panda" else "FR3"
                     r.error(f"tracking.posture: joint{'s' if len(outside) > 1 else ''} "
-                            f"{', '.join(map(str, outside))} outside the Panda's joint range",
-                            tm.get("posture"), "q_min = " + str(panda.Q_MIN.tolist()) + ", q_max = "
-                            + str(panda.Q_MAX.tolist()) + " rad")
+                            f"{', '.join(map(str, outside))} outside the {who}'s joint range",
+                            tm.get("posture"), "q_min = " + str(lim.q_min.tolist()) + ", q_max = "
+                            + str(lim.q_max.tolist()) + " rad")
                     posture = None
+                    break
             if posture is None:
                 return None
         if (controller is None or priority is None or horizon is None or pe is None or oe is None

@@ -37,7 +37,7 @@ from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
 from fondue_cli.task.load import FORMAT_VERSION, StepContext, build_motion
 from fondue_cli.task.perturbations import read_sweep
-from fondue_cli.task.reader import Reader
+from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
@@ -45,6 +45,18 @@ ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
 GRIPPER_MAX_WIDTH = 0.08  # m, the Panda hand fully open
 GRIPPER_MAX_FORCE = 70.0  # N, the Panda hand's continuous force
+
+# The keys of each mapping (docs/recipe-format.md); the JSON Schemas are made from them.
+RECIPE_KEYS = Keys(("fondue", "recipe", "scene", "steps"),
+                   ("parameters", "dt", "system", "planner", "tracking", "sweep"))
+DEFAULT_KEYS = ("dt", "system", "planner", "tracking")  # the recipe's defaults for every motion
+STEP_KEYS = Keys((), ("name", "on_failure"))  # besides exactly one of ACTIONS
+ON_FAILURE_KEYS = Keys(("retry",))  # or the word `stop`
+GRIPPER_ACTIONS = ("open", "close", "grasp", "release")  # exactly one of them
+GRIPPER_KEYS = Keys(("arm",), GRIPPER_ACTIONS)
+CLOSE_KEYS = Keys((), ("width", "force"))
+WAIT_KEYS = Keys(("until", "timeout"))
+REPEAT_KEYS = Keys(("steps",), ("until", "times", "timeout"))  # `until` and/or `times`
 
 
 @dataclass(frozen=True)
@@ -151,8 +163,7 @@ class _RecipeBuilder:
 
     def build(self, root: YNode, check_reach: bool) -> Recipe | None:
         r = self.r
-        top = r.mapping(root, "the recipe", required=("fondue", "recipe", "scene", "steps"),
-                        optional=("parameters", "dt", "system", "planner", "tracking", "sweep"))
+        top = r.mapping(root, "the recipe", *RECIPE_KEYS)
         if top is None:
             return None
         version = top.get("fondue")
@@ -181,7 +192,7 @@ class _RecipeBuilder:
                             r.error(f"objects.{obj.name}.contents.{cname}: {err}",
                                     Mark(where.file, where.line, where.column + err.column - 1)
                                     if where else None)
-        defaults = {k: top.entries[k] for k in ("dt", "system", "planner", "tracking") if k in top}
+        defaults = {k: top.entries[k] for k in DEFAULT_KEYS if k in top}
         sweep = read_sweep(r, top.get("sweep"), self.scene) if "sweep" in top else {}
         steps = self._steps(top.get("steps"), "steps", "")
         if name is None or self.scene is None or steps is None:
@@ -246,7 +257,7 @@ class _RecipeBuilder:
                     + (f", not {' and '.join(actions)}" if actions else ""), node)
             return None
         action = actions[0]
-        sm = r.mapping(node, what, required=(action,), optional=("name", "on_failure"))
+        sm = r.mapping(node, what, STEP_KEYS.required + (action,), STEP_KEYS.optional)
         if sm is None:
             return None
         name = r.string(sm.get("name"), f"{what}.name") if "name" in sm else f"{action} {path}"
@@ -257,7 +268,7 @@ class _RecipeBuilder:
     def _on_failure(self, node: YNode, what: str) -> int | None:
         if isinstance(node, YScalar) and node.value == "stop":
             return 0
-        fm = self.r.mapping(node, f"{what}.on_failure", required=("retry",))
+        fm = self.r.mapping(node, f"{what}.on_failure", *ON_FAILURE_KEYS)
         if fm is None:
             self.r.error(f"{what}.on_failure must be `stop` or {{retry: N}}", node)
             return None
@@ -302,11 +313,11 @@ class _RecipeBuilder:
 
     def _gripper(self, node: YNode, what: str, base: dict) -> Step | None:
         r = self.r
-        gm = r.mapping(node, what, required=("arm",), optional=("open", "close", "grasp", "release"))
+        gm = r.mapping(node, what, *GRIPPER_KEYS)
         if gm is None:
             return None
         arm = self._arm(gm.get("arm"), f"{what}.arm")
-        acts = [k for k in ("open", "close", "grasp", "release") if k in gm]
+        acts = [k for k in GRIPPER_ACTIONS if k in gm]
         if len(acts) != 1:
             r.error(f"{what} needs exactly one of open, close, grasp, release", gm)
             return None
@@ -317,7 +328,7 @@ class _RecipeBuilder:
                 r.error(f"{what}.{act} must be `true`", gm.get(act))
                 return None
         elif act == "close":
-            cm = r.mapping(gm.get("close"), f"{what}.close", optional=("width", "force"))
+            cm = r.mapping(gm.get("close"), f"{what}.close", *CLOSE_KEYS)
             if cm is None:
                 return None
             width = r.number(cm.get("width"), f"{what}.close.width", nonnegative=True, hi=None,
@@ -370,7 +381,7 @@ class _RecipeBuilder:
         return None if unknown else e
 
     def _wait(self, node: YNode, what: str, base: dict) -> Step | None:
-        wm = self.r.mapping(node, what, required=("until", "timeout"))
+        wm = self.r.mapping(node, what, *WAIT_KEYS)
         if wm is None:
             return None
         until = self._condition(wm.get("until"), f"{what}.until")
@@ -381,7 +392,7 @@ class _RecipeBuilder:
 
     def _repeat(self, node: YNode, what: str, base: dict) -> Step | None:
         r = self.r
-        rm = r.mapping(node, what, required=("steps",), optional=("until", "times", "timeout"))
+        rm = r.mapping(node, what, *REPEAT_KEYS)
         if rm is None:
             return None
         if "until" not in rm and "times" not in rm:
@@ -408,22 +419,68 @@ def arm_pose_after(task: m.Task, name: str) -> m.Pose:
 
 
 def motion_task(recipe: Recipe, step: MoveStep, starts: Mapping[str, m.Pose | None],
-                poses: dict | None, diags: Diagnostics, check_reach: bool = True) -> m.Task | None:
-    """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``."""
-    ctx = StepContext(world_objects(recipe.scene, poses), recipe.scene.bases, starts,
+                poses: dict | None, diags: Diagnostics, check_reach: bool = True,
+                frames: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> m.Task | None:
+    """The Task of a motion step with the arms at ``starts`` and the objects at ``poses``
+    (``frames``: chosen candidates of frames, ``object.frame`` -> pose in the object frame)."""
+    ctx = StepContext(world_objects(recipe.scene, poses, frames), recipe.scene.bases, starts,
                       recipe.defaults, f"{recipe.name}: {step.name}")
     return build_motion(step.body, step.file, step.text, ctx, diags, check_reach)
 
 
+def goal_frames(body) -> dict[str, str]:
+    """arm -> ``object.frame`` of every arm whose goal is written ``relative_to`` a frame
+    (the step's YAML ``body``)."""
+    out: dict[str, str] = {}
+    arms = body.get("arms") if isinstance(body, YMap) else None
+    if not isinstance(arms, YMap):
+        return out
+    for arm in arms.keys():
+        node = arms.get(arm)
+        goal = node.get("goal") if isinstance(node, YMap) else None
+        rel = goal.get("relative_to") if isinstance(goal, YMap) else None
+        name = rel.value if isinstance(rel, YScalar) else None
+        if isinstance(name, str) and "." in name:
+            out[str(arm)] = name
+    return out
+
+
+def candidates_of(recipe: Recipe, frame: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The candidate poses of ``object.frame`` (empty when it offers none)."""
+    obj, _, fname = frame.partition(".")
+    spec = recipe.scene.objects.get(obj)
+    return spec.candidates.get(fname, ()) if spec is not None else ()
+
+
 def validate_motions(recipe: Recipe, diags: Diagnostics, check_reach: bool = True) -> list[tuple[str, m.Task]]:
-    """Check every motion where the arms will be after the steps before it (objects as placed)."""
+    """Check every motion where the arms will be after the steps before it (objects as placed).
+    A goal at a frame with candidates takes the first candidate whose motion passes (the run
+    scores them all where the arm is, recipe/grasps.py); the choice holds for the steps after."""
     starts: dict[str, m.Pose | None] = {a: None for a in recipe.scene.bases}
     out: list[tuple[str, m.Task]] = []
+    frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def candidate_task(step: MoveStep) -> m.Task | None:
+        open_ = [f for f in goal_frames(step.body).values() if candidates_of(recipe, f) and f not in frames]
+        first = Diagnostics(diags.file)
+        task = motion_task(recipe, step, dict(starts), None, first, check_reach, frames)
+        if task is not None or not open_:
+            diags.extend(first.items)
+            return task
+        for frame in open_:
+            for pose in candidates_of(recipe, frame)[1:]:
+                trial = Diagnostics(diags.file)
+                task = motion_task(recipe, step, dict(starts), None, trial, check_reach, {**frames, frame: pose})
+                if task is not None:
+                    frames[frame] = pose
+                    return task
+        diags.extend(first.items)  # no candidate passes: the frame as written says why
+        return None
 
     def walk(steps) -> None:
         for step in steps:
             if isinstance(step, MoveStep):
-                task = motion_task(recipe, step, dict(starts), None, diags, check_reach)
+                task = candidate_task(step)
                 if task is not None:
                     out.append((step.path, task))
                     for name in task.arms:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/scene.schema.json
 # The FondueBot's table (thesis 4.2.1, fig. 4.10): two Pandas side by side facing the table,
 # the caquelon on its burner between them, the wine and the spatula on the right arm's side,
 # the cheese on the left's, a serving place at the front left. Positions are the centres of
@@ -30,7 +31,10 @@ objects:
     shape: {cylinder: {radius: 0.03, height: 0.18}}
     mass: 0.35
     frames:
-      grasp: {position: [0.0, 0.0, 0.02], orientation: {rpy_deg: [0, 90, -40]}}   # from the side, fingers across
+      grasp:                                  # from the side, fingers across; the bottle is round:
+        position: [0.0, 0.0, 0.02]            # any turn about its axis grasps it alike, and the
+        orientation: {rpy_deg: [0, 90, -40]}  # recipe takes the one with the largest margin
+        candidates: {every_deg: 30}
       mouth: {position: [0.0, 0.0, 0.09]}
     contents: {wine_ml: 70 * persons}
   cheese_pack:                                # 400 g: 200 g per person
