@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from sweep_recipes import SCENE
+from sweep_recipes import ROOT, SCENE
 
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.sweep import draw as dr
@@ -124,3 +124,27 @@ def test_the_gap_between_footprints():
     assert layout.gap(square, square + [0.5, 0.5]) == pytest.approx(-0.5)
     assert layout.gap(square, square + [3.0, 4.0]) == pytest.approx(3.0)  # a lower bound of the 3.6 m...
     assert layout.gap(square, square + [3.0, 4.0]) <= math.hypot(2.0, 3.0)  # ...between the corners
+
+
+def test_a_goal_at_a_frame_with_candidates_is_left_to_the_run():
+    """The bottle turned -90 degrees: its grasp frame as written is out of the right arm's
+    reach (no orientation within the joint limits), the frame offers turned candidates
+    (tests/test_recipe_grasps.py): the draw is not excused as unreachable at the bottle, the
+    run chooses its grasp."""
+    import dataclasses
+
+    from fondue_cli.errors import Diagnostics
+    from fondue_cli.sweep.reach import out_of_reach
+    from fondue_cli.sweep.scene_edit import turn
+    from fondue_cli.task import recipe as rc
+    from fondue_cli.task.reach import check_reach
+
+    recipe = rc.load_recipe(ROOT / "tasks" / "fondue.yaml")
+    scene = turn(recipe.scene, "wine_bottle", math.radians(-90.0))
+    variant = dataclasses.replace(recipe, scene=scene)
+    path, task = rc.validate_motions(variant, Diagnostics(recipe.file), check_reach=False)[0]
+    diags = Diagnostics(recipe.file)
+    check_reach({"right": dataclasses.replace(task.arms["right"], start=None)}, list(task.constraints), diags)
+    assert path == "0" and diags  # the frame as written: out of reach
+    far = out_of_reach(recipe, scene)
+    assert far is None or far.path != "0", far

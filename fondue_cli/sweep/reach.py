@@ -11,8 +11,10 @@ of reach is *unreachable*: the kitchen asks what no Panda standing there could d
 nothing about the recipe, so it is reported apart from the recipe's failures and not rolled out.
 
 What is not checked here is what follows from the recipe's own choices: the starts (where the
-motions before leave an arm), the orientation a goal without one keeps from its start, and a
-``goal: here``. A pose of those out of reach is the recipe's failure, found by the rollout.
+motions before leave an arm), the orientation a goal without one keeps from its start, a
+``goal: here``, and a goal at a frame with candidate grasps (the run chooses among them where
+the arm is, :mod:`fondue_cli.recipe.grasps`; the frame as written may be out of reach when a
+turned one is not). A pose of those out of reach is the recipe's failure, found by the rollout.
 """
 
 from __future__ import annotations
@@ -37,11 +39,11 @@ class OutOfReach:
     reason: str  # the reach check's words
 
 
-def _names(steps, out: dict[str, str]) -> dict[str, str]:
+def _steps(steps, out: dict[str, rc.Step]) -> dict[str, rc.Step]:
     for s in steps:
-        out[s.path] = s.name
+        out[s.path] = s
         if isinstance(s, rc.RepeatStep):
-            _names(s.steps, out)
+            _steps(s.steps, out)
     return out
 
 
@@ -49,14 +51,17 @@ def out_of_reach(recipe: rc.Recipe, scene: Scene) -> OutOfReach | None:
     """None when every pose of every motion of ``recipe`` is reachable in ``scene``."""
     variant = dataclasses.replace(recipe, scene=scene)
     previews = rc.validate_motions(variant, Diagnostics(recipe.file), check_reach=False)
-    names = _names(recipe.steps, {})
+    steps = _steps(recipe.steps, {})
     for path, task in previews:
+        step = steps.get(path)
+        chosen = {arm for arm, frame in rc.goal_frames(step.body).items() if rc.candidates_of(variant, frame)} \
+            if isinstance(step, rc.MoveStep) else set()
         diags = Diagnostics(recipe.file)
         arms = {name: dataclasses.replace(arm, start=None) for name, arm in task.arms.items()
-                if not _holds(arm)}
+                if not _holds(arm) and name not in chosen}
         check_reach(arms, list(task.constraints), diags)
         if diags:
-            return OutOfReach(path, names.get(path, path), diags.items[0].message)
+            return OutOfReach(path, step.name if step is not None else path, diags.items[0].message)
     return None
 
 
