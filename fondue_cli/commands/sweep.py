@@ -56,7 +56,8 @@ def perturbation_space(recipe, vary: tuple[str, ...]) -> dict:
 @click.option("--fidelity", type=click.Choice(FIDELITIES), default="physics", show_default=True,
               help="physics: PyBullet at 1 kHz; kinematic: the arms follow their planned joint paths exactly.")
 @click.option("--controller", type=click.Choice(CONTROLLERS), default=None,
-              help="The tracker of every motion (default: each motion's tracking.controller).")
+              help="Tracker of every motion (default: each motion's tracking.controller): "
+              "ik joint velocities, osc operational-space torques, mpc LQT/MPC torques.")
 @click.option("--ray", "address", metavar="ADDRESS", envvar="RAY_ADDRESS", default=None,
               help="Run the rollouts on this running Ray cluster (default: RAY_ADDRESS, else a local "
               "Ray instance started for the sweep on every core).")
