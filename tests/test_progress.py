@@ -74,7 +74,7 @@ def test_the_sweep_reports_successes_and_the_remaining_time():
         s.run_started(8, "caquelon moved 2.0 cm")
     lines = buf.getvalue().splitlines()
     assert lines == ["run 1/3 seed 7: the scene as written",
-                     "ok   seed 7: the scene as written  [1 of 1 ok, elapsed 1:40, ~3:20 left]",
+                     "ok   seed 7: the scene as written  [1 of 1 ok, elapsed 1:40, 0.6 per min, ~3:20 left]",
                      "run 2/3 seed 8: caquelon moved 2.0 cm"]
 
 
@@ -138,12 +138,13 @@ steps:
   - name: warm a little
     wait: {{until: "pot_temperature >= 22", timeout: 600}}
 """)
-    res = run_cli("sweep", str(path), "--perturb", "2")
+    res = run_cli("sweep", str(path), "--perturb", "2", "--serial")
     assert res.code == 0, res.err
     lines = res.out.splitlines()
-    assert lines[0].startswith("run 1/2 seed 0: ") and lines[2].startswith("run 2/2 seed 1: ")
-    assert lines[1].startswith("ok   seed 0: ") and "[1 of 1 ok, elapsed 0:0" in lines[1] and "left]" in lines[1]
-    assert lines[3].startswith("ok   seed 1: ") and "[2 of 2 ok, elapsed " in lines[3]
-    assert lines[3].endswith(", ~0:00 left]")  # nothing left after the last run
-    assert lines[4] == "success rate 100 % (2 of 2)"
+    assert lines[0] == "2 rollouts of 'short' (physics) in this process"
+    assert lines[1].startswith("ok   seed 0: ok, ") and "[1 of 1 ok, elapsed 0:0" in lines[1]
+    assert " per min, ~" in lines[1] and lines[1].endswith(" left]")
+    assert lines[2].startswith("ok   seed 1: ok, ") and "[2 of 2 ok, elapsed " in lines[2]
+    assert lines[2].endswith(", ~0:00 left]")  # nothing left after the last run
+    assert lines[3].startswith("success rate 100.0 % (2 of 2 reachable rollouts; 95 % interval ")
     assert "\r" not in res.out

@@ -7,9 +7,10 @@ no escape codes. The events come from the recipe runner
 (:class:`~fondue_cli.recipe.progress.Progress`), between control phases.
 
 A sweep's remaining time is the mean wall time per run so far, applied to what is left:
-with d runs done (a run under way counts by its share of steps, i/N)
+with d runs done in this session (a run under way counts by its share of steps, i/N; a
+resumed sweep's runs are done but not counted) and D done in all
 
-    remaining = elapsed · (n − d) / d.
+    remaining = elapsed · (n − D) / d,   rate = 60 · d / elapsed runs per minute.
 """
 
 from __future__ import annotations
@@ -175,14 +176,16 @@ class SweepProgress:
     """The sweep's bar: runs done, how many succeeded, the remaining time (module
     docstring); the running recipe's step beside it. Plain: a line per run."""
 
-    def __init__(self, n: int, out: Console | None = None, wall: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, n: int, out: Console | None = None, wall: Callable[[], float] = time.monotonic,
+                 done: int = 0, ok: int = 0) -> None:
         self.n = n
         self.out = out or console()
         self.live = self.out.is_terminal
         self.wall = wall
         self.w0 = wall()
-        self.done = 0
-        self.ok = 0
+        self.done = done  # a resumed sweep's runs count as done, not in the rate
+        self.ok = ok
+        self.first = done
         self.share = 0.0  # of the run under way
         self._bars: Progress | None = None
         self._task: TaskID | None = None
@@ -192,7 +195,7 @@ class SweepProgress:
             self._bars = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                                   console=self.out, transient=True)
             self._bars.start()
-            self._task = self._bars.add_task(self.title(), total=self.n, info="")
+            self._task = self._bars.add_task(self.title(), total=self.n, completed=self.done, info="")
         return self
 
     def __exit__(self, *exc) -> None:
@@ -202,10 +205,16 @@ class SweepProgress:
 
     def remaining(self) -> float | None:
         """s left by the mean so far (None before any progress)."""
-        d = self.done + self.share
+        d = self.done - self.first + self.share
         if d <= 0.0:
             return None
-        return (self.wall() - self.w0) * (self.n - d) / d
+        return (self.wall() - self.w0) * (self.n - self.done - self.share) / d
+
+    def rate(self) -> float | None:
+        """Runs finished per minute in this session (None before the first)."""
+        elapsed = self.wall() - self.w0
+        runs = self.done - self.first
+        return 60.0 * runs / elapsed if runs and elapsed > 0 else None
 
     def title(self) -> str:
         return f"sweep {self.done}/{self.n}, {self.ok} ok"
@@ -213,7 +222,9 @@ class SweepProgress:
     def times(self) -> str:
         left = self.remaining()
         est = f", ~{clock(left)} left" if left is not None else ""
-        return f"elapsed {clock(self.wall() - self.w0)}{est}"
+        rate = self.rate()
+        per = f", {rate:.1f} per min" if rate is not None else ""
+        return f"elapsed {clock(self.wall() - self.w0)}{per}{est}"
 
     def run_started(self, seed: int, what: str) -> None:
         self.share = 0.0

@@ -29,6 +29,7 @@ from fondue_cli.recipe import grasps
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance, reached_objects
 from fondue_cli.recipe.progress import Gauge, Progress
 from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.run.kinematic import follow_plan
 from fondue_cli.run.loop import arm_models, run_plan
 from fondue_cli.run.outcome import RunResult
 from fondue_cli.task import model as m
@@ -53,6 +54,7 @@ class StepResult:
     #: candidate grasps chosen by this motion: (arm, object.frame, the candidate's index and
     #: turn in degrees (None for an extra pose), its margin μ)
     grasps: list[tuple[str, str, int, float | None, float]] = field(default_factory=list)
+    wall_end_s: float = 0.0  # wall time from the recipe's start to this step's end (s)
 
 
 @dataclass
@@ -80,7 +82,7 @@ class RecipeRunner:
     def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
                  model_error: float = 0.0, seed: int = 0,
                  progress: Callable[[Progress], None] | None = None,
-                 log=None) -> None:
+                 log=None, fidelity: str = "physics") -> None:
         self.recipe = recipe
         self.world = world
         self.controller = controller
@@ -88,11 +90,15 @@ class RecipeRunner:
         self.seed = seed
         self.progress = progress or (lambda event: None)
         self.log = log
+        #: physics: every motion tracked in PyBullet at 1 kHz (run_plan); kinematic: the arms
+        #: put on the planned joints (fondue_cli.run.kinematic.follow_plan)
+        self.fidelity = fidelity
         self.models = {name: m_ for name, m_ in
                        arm_models(_placeholder_task(recipe), model_error, seed).items()}
         self.result = RecipeResult(recipe)
         self.t0 = world.time
         self._plans: dict[tuple, Plan] = {}  # repeated motions from the same place: one plan
+        self._w0 = time.perf_counter()  # the recipe's start (wall clock), set again by run()
         #: every scoring of candidate grasps: (step path, arm, the candidates scored)
         self.candidates: list[tuple[str, str, list[grasps.Candidate]]] = []
         self._chosen: list[tuple[str, grasps.Candidate]] = []
@@ -124,7 +130,7 @@ class RecipeRunner:
     # ------------------------------------------------------------------ running
 
     def run(self, from_step: int = 0) -> RecipeResult:
-        w0 = time.perf_counter()
+        w0 = self._w0 = time.perf_counter()
         try:
             for i, step in enumerate(self.recipe.steps[from_step:], start=from_step + 1):
                 self._index, self._top = i, step
@@ -156,7 +162,8 @@ class RecipeRunner:
             except ExpressionError as err:  # a condition with no value now (division by zero, ...)
                 ok, reason, run = False, str(err), None
             res = StepResult(step.path, step.name, step.kind, ok, self.world.time - t0, reason, attempt, run,
-                             [(arm, c.frame, c.index, c.turn_deg, c.margin) for arm, c in self._chosen])
+                             [(arm, c.frame, c.index, c.turn_deg, c.margin) for arm, c in self._chosen],
+                             time.perf_counter() - self._w0)
             self.result.steps.append(res)
             self._note_temperature()
             if self.log is not None:
@@ -220,8 +227,11 @@ class RecipeRunner:
         self.world.reaching = {(self.world.arm_names.index(arm), obj) for arm, obj in
                                reached_objects(plan.task, step.body) if arm in self.world.arm_names}
         sink = self.log.motion_sink(f"{step.path} {step.name}", plan) if self.log is not None else None
-        run = run_plan(plan, self.world, self.controller, models=self.models,
-                       model_error=self.model_error, sink=sink, settle_time=0.05)
+        if self.fidelity == "kinematic":
+            run = follow_plan(plan, self.world, self.models, sink=sink, model_error=self.model_error)
+        else:
+            run = run_plan(plan, self.world, self.controller, models=self.models,
+                           model_error=self.model_error, sink=sink, settle_time=0.05)
         self.result.events.extend(run.record.events)
         if run.stopped:
             return False, run.reason, run

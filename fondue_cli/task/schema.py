@@ -303,6 +303,14 @@ def _definitions() -> dict[str, Schema]:
             "scene": {"oneOf": [_word("a scene file, relative to the recipe"), _ref("scene")]},
             "steps": {"type": "array", "items": _ref("step"), "minItems": 1},
             "parameters": _named({"type": "number"}, "numbers the expressions may read"),
+            "sweep": _named({"oneOf": [
+                {"type": "object", "properties": {"uniform": _vector(2)}, "required": ["uniform"],
+                 "additionalProperties": False},
+                {"type": "object", "properties": {"normal": _vector(2), "range": _vector(2)},
+                 "required": ["normal", "range"], "additionalProperties": False},
+                {"const": "off"}, {"const": False}]},
+                "what `fondue sweep` perturbs: KIND or TARGET.KIND, each a distribution or off "
+                "(docs/recipe-format.md, Sweeps)"),
             **{k: common[k] for k in rc.DEFAULT_KEYS}}, "a fondue recipe (docs/recipe-format.md)"),
         "step": _mapping(step_keys, step, "a step: exactly one of " + ", ".join(rc.ACTIONS),
                          oneOf=[{"required": [a]} for a in rc.ACTIONS]),
