@@ -82,12 +82,18 @@ def test_real_time_scheduling_is_enforced_when_asked(run_cli):
     rt = Path("/sys/kernel/realtime")
     if rt.is_file() and rt.read_text().strip() == "1":
         pytest.skip("this kernel is real-time: libfranka would accept kEnforce")
+    import os
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
     with Emulator() as emu:
         res = run_cli("run", REACH, "--backend", "franka", "--robot", f"right={emu.addresses[0]}",
                       "--realtime", "enforce")
     assert res.code == 1 and "Traceback" not in res.err
     assert "real-time scheduling" in res.err and "--realtime ignore" in res.err
     assert "PREEMPT_RT" in res.err
+    # libfranka raised this thread to SCHED_FIFO 99 before refusing the kernel: the failed run
+    # puts it back, or every process started from here after it (a log reader) runs real-time
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
 def test_fci_sim_serves_loopback_only(run_cli):

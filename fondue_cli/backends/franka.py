@@ -58,7 +58,7 @@ from .fci.protocol import SERVER_VERSIONS, VERSION
 from .fci.watchdog import Watchdog
 from .franka_fault import RobotFault, one_line, reflex_errors, robot_fault
 from .franka_limits import CommandLimits
-from .franka_link import peer_closed, pylibfranka, scheduling, tcp_fds
+from .franka_link import peer_closed, pylibfranka, restore_scheduler, scheduling, tcp_fds, thread_scheduler
 from .franka_timing import CycleTimes
 
 _clock = time.perf_counter
@@ -151,6 +151,7 @@ class FrankaBackend:
         self.fault: RobotFault | None = None
         self._timing = CycleTimes(len(self.arms), capacity)
         self._wd = Watchdog()
+        self._scheduler = thread_scheduler()  # put back at teardown (libfranka may raise it)
         try:
             self._connect(probe_timeout)
         except BaseException:
@@ -479,6 +480,7 @@ class FrankaBackend:
             finally:
                 self._wd.disarm(a.slot)
         self._wd.close()
+        restore_scheduler(self._scheduler)
 
     def __del__(self) -> None:
         try:

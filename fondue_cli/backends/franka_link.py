@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import ipaddress
+import os
 import socket
 from collections.abc import Iterable
 from typing import Any
@@ -55,6 +56,25 @@ def scheduling(realtime: str, addresses: Iterable[str]) -> tuple[str, str]:
     if realtime == "auto":
         return ("ignore", "loopback address: the emulator") if loop else ("enforce", "robot on the network")
     return realtime, "--realtime " + realtime
+
+
+def thread_scheduler() -> tuple[int, int]:
+    """This thread's scheduling policy and priority (``os.sched_getscheduler(0)``), so that
+    they can be put back: libfranka raises the thread to SCHED_FIFO 99 when real-time
+    scheduling is enforced — even when it then refuses a kernel without real-time
+    capabilities — and every process started from the thread afterwards inherits it (a
+    reader spinning at real-time priority starves a 2-core machine)."""
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def restore_scheduler(saved: tuple[int, int]) -> None:
+    """Put back what :func:`thread_scheduler` saved, if it changed."""
+    policy, priority = saved
+    if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != saved:
+        try:
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
+        except OSError:  # not allowed to lower it? nothing else to do
+            pass
 
 
 def tcp_fds(address: str) -> list[int]:
