@@ -49,6 +49,9 @@ def test_a_stopped_run_exits_4_with_the_reason(run_cli, tmp_path):
     assert "run stopped" in r.err and "tracking error" in r.err and "Traceback" not in r.err
     rep = json.loads(report_file.read_text())
     assert rep["ok"] is False and rep["stopped"] is True and "max_position_error" in rep["reason"]
+    assert "max_position_error = 0.001 mm" in rep["reason"]  # 1 um, not "0.00 mm"
+    if rep["duration_s"] == 0.0:  # stopped while settling at the start: said so, not only "0.000 s tracked"
+        assert "stopped before the plan's first sample" in r.out + r.err
 
 
 def test_bad_options_are_user_errors(run_cli, tmp_path):

@@ -128,7 +128,9 @@ def format_summary(report: dict[str, Any]) -> str:
     """The same figures for people."""
     lines = [f"{report['task']}: {report['controller']} on {report['backend']}"
              + (f", model error {report['model_error']:g}" if report["model_error"] else "")
-             + f" — {report['duration_s']:.3f} s tracked"]
+             + f" — {report['duration_s']:.3f} s tracked"
+             + (" (stopped before the plan's first sample: moving to or settling at its start)"
+                if report["stopped"] and report["duration_s"] == 0.0 else "")]
     cl = report.get("clearance")
     if cl:
         a, b = cl["planned_pair"]

@@ -171,8 +171,8 @@ class Guard:
                     f"{self.bound:.2f} {unit} for {self.saturation_cycles} cycles at t = {t:.3f} s; "
                     "make the task slower (a longer duration) or the motion smaller")
         if c is POSITION_ERROR:
-            return (f"arm '{arm}': tracking error {self.value * 1000:.2f} mm exceeded "
-                    f"tracking.max_position_error = {self.bound * 1000:.2f} mm at t = {t:.3f} s")
+            return (f"arm '{arm}': tracking error {self.value * 1000:.3g} mm exceeded "
+                    f"tracking.max_position_error = {self.bound * 1000:.3g} mm at t = {t:.3f} s")
         if c is ORIENTATION_ERROR:
             return (f"arm '{arm}': orientation error {self.value:.4f} rad exceeded "
                     f"tracking.max_orientation_error = {self.bound:.4f} rad at t = {t:.3f} s")
