@@ -13,8 +13,8 @@ import pytest
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.recipe.report import build_recipe_report
 from fondue_cli.recipe.runner import RecipeRunner
-from fondue_cli.recipe.sweep import far_away, perturb
 from fondue_cli.recipe.world import RecipeWorld
+from fondue_cli.sweep.narrow import far_away, perturb
 from fondue_cli.task.recipe import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -69,7 +69,7 @@ def test_no_pybullet_banner_whatever_imports_it_first():
     import subprocess
     import sys
 
-    for module in ("fondue_cli.recipe.world", "fondue_cli.sweep.rollout", "fondue_cli.recipe.sweep",
+    for module in ("fondue_cli.recipe.world", "fondue_cli.sweep.rollout", "fondue_cli.sweep.narrow",
                    "fondue_cli.backends.sim", "fondue_cli.backends.fci.bridge"):
         code = f"import {module}; import fondue_cli.recipe.world; import fondue_cli.backends.sim"
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

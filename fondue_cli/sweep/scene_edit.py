@@ -19,7 +19,6 @@ With ``c`` the object's centre (the nominal one), an edit maps a member's pose (
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -64,9 +63,8 @@ def group(scene: Scene, name: str) -> list[str]:
     return out
 
 
-def yaw_quaternion(theta: float) -> np.ndarray:
-    """q_z(θ) = [cos θ/2, 0, 0, sin θ/2], θ in radians."""
-    return np.array([math.cos(0.5 * theta), 0.0, 0.0, math.sin(0.5 * theta)])
+#: The vertical: turns on the table are about it.
+Z = (0.0, 0.0, 1.0)
 
 
 def _replace(scene: Scene, objects: dict[str, ObjectSpec]) -> Scene:
@@ -87,7 +85,7 @@ def turn(scene: Scene, name: str, theta: float, members: list[str] | None = None
     """The scene with ``name``'s group turned by ``theta`` (rad) about the vertical through its centre."""
     objects = dict(scene.objects)
     c = scene.objects[name].position
-    qz = yaw_quaternion(theta)
+    qz = quat.from_axis_angle(Z, theta)
     Rz = quat.to_matrix(qz)
     for member in members or group(scene, name):
         o = objects[member]
@@ -151,7 +149,7 @@ def move_base(scene: Scene, arm: str, d: tuple[float, float], theta: float) -> S
     """The scene with ``arm``'s base moved by ``d`` (m) and turned by ``theta`` (rad) about the vertical."""
     bases = dict(scene.bases)
     p, q = bases[arm]
-    bases[arm] = (np.asarray(p, float) + np.array([d[0], d[1], 0.0]), quat.multiply(yaw_quaternion(theta), q))
+    bases[arm] = (np.asarray(p, float) + np.array([d[0], d[1], 0.0]), quat.multiply(quat.from_axis_angle(Z, theta), q))
     return dataclasses.replace(scene, bases=bases)
 
 

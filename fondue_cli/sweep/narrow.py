@@ -1,12 +1,16 @@
 """The narrow perturbation of the recipe's own tests (tests/test_recipe_run.py).
 
-Every movable object shifted on the table by up to 3 cm (with its ``NAME_place`` marker and
-whatever fixed object stands within its footprint), with probability 1/2 each the pot 5-20 %
-wider and the bottle 10-30 % taller. `fondue sweep` draws its kitchens differently and wider
-(:mod:`fondue_cli.sweep`, docs/recipe-format.md, Sweeps); this one stays because the recipe
-test's one rollout runs on the kitchen it gives for seed 1, which the FondueBot is known to
-handle (the sweep's own draw of seed 1 at ±3 cm is not: its first step cannot be planned).
+Every movable object shifted on the table by up to 3 cm (with its group,
+:func:`fondue_cli.sweep.scene_edit.group`: its place marker and the fixed objects within its
+footprint), with probability 1/2 each the pot 5-20 % wider and the bottle 10-30 % taller.
+`fondue sweep` draws its kitchens differently and wider (:mod:`fondue_cli.sweep.draw`,
+docs/recipe-format.md, Sweeps); this one stays because the recipe test's one rollout runs on
+the kitchen it gives for seed 1, which the FondueBot is known to handle (the sweep's own draw
+of seed 1 at ±3 cm is not: its first step cannot be planned). Its resizing scales the object
+alone (:func:`_scale`), not its group as :func:`~fondue_cli.sweep.scene_edit.widen` does, so
+that seed 1 stays the same kitchen.
 """
+
 
 from __future__ import annotations
 
@@ -15,7 +19,10 @@ import math
 
 import numpy as np
 
+from fondue_cli.sweep.scene_edit import far_away, group, shift
 from fondue_cli.task.scene import ObjectSpec, Scene
+
+__all__ = ["Perturbation", "far_away", "perturb"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,32 +39,6 @@ class Perturbation:
         parts += [f"{n} {s:.2f} times as wide" for n, s in self.scaled.items()]
         parts += [f"{n} {s:.2f} times as tall" for n, s in self.taller.items()]
         return ", ".join(parts) or "the scene as written"
-
-
-def _radius(obj: ObjectSpec) -> float:
-    s = obj.shape or {}
-    if s.get("type") == "box":
-        return 0.5 * float(np.hypot(*s["size"][:2]))
-    return float(s.get("radius", 0.0))
-
-
-def _group(scene: Scene, name: str) -> list[str]:
-    """An object, its place marker and the fixed objects within its footprint."""
-    obj = scene.objects[name]
-    out = [name]
-    if f"{name}_place" in scene.objects:
-        out.append(f"{name}_place")
-    r = _radius(obj) + 0.02
-    for other in scene.objects.values():
-        if other.name in out or other.mass > 0 or other.name.endswith("_place"):
-            continue
-        if float(np.hypot(*(other.position[:2] - obj.position[:2]))) <= r:
-            out.append(other.name)
-    return out
-
-
-def _shift(obj: ObjectSpec, d: np.ndarray) -> ObjectSpec:
-    return dataclasses.replace(obj, position=obj.position + np.array([d[0], d[1], 0.0]))
 
 
 def _scale(obj: ObjectSpec, k_radius: float, k_height: float) -> ObjectSpec:
@@ -96,19 +77,11 @@ def perturb(scene: Scene, seed: int, shift_m: float = 0.03, pot: str = "caquelon
         k = float(rng.uniform(1.1, 1.3))
         objects[bottle] = _scale(objects[bottle], 1.0, k)
         taller[bottle] = k
+    out = dataclasses.replace(scene, objects=objects)
     for name, obj in scene.objects.items():
         if obj.mass <= 0:
             continue
         d = rng.uniform(-shift_m, shift_m, 2)
-        for member in _group(scene, name):
-            objects[member] = _shift(objects[member], d)
+        out = shift(out, name, (float(d[0]), float(d[1])), group(scene, name))  # the group as written
         shifts[name] = (float(d[0]), float(d[1]))
-    return dataclasses.replace(scene, objects=objects), Perturbation(seed, shifts, scaled, taller)
-
-
-def far_away(scene: Scene, name: str = "cheese_pack", distance: float = 1.5) -> Scene:
-    """The scene with ``name`` (and its group) moved out of every arm's reach."""
-    objects = dict(scene.objects)
-    for member in _group(scene, name):
-        objects[member] = _shift(objects[member], np.array([distance, 0.0]))
-    return dataclasses.replace(scene, objects=objects)
+    return out, Perturbation(seed, shifts, scaled, taller)
