@@ -69,8 +69,7 @@ def figures(a: Arm, q: np.ndarray, dq: np.ndarray) -> JointTrajectory:
         return float(f[s, j]), int(j), float(t[s])
 
     lim = a.model.limits  # the arm's robot's (panda or fr3)
-    span = lim.q_max - lim.q_min
-    margin = np.minimum(q - lim.q_min, lim.q_max - q) / span
+    margin = lim.margin(q)
     s, j = np.unravel_index(int(np.argmin(margin)), margin.shape)
     J = a.kin.jacobian(q)
     JJt = J @ np.swapaxes(J, 1, 2)

@@ -76,8 +76,7 @@ def turn_of(nominal: Pose, pose: Pose) -> float | None:
 
 def joint_margin(model: PandaModel, q: np.ndarray) -> float:
     """``f = min_j min(q_j − q_min,j, q_max,j − q_j) / (q_max,j − q_min,j)``."""
-    lo, hi = model.limits.q_min, model.limits.q_max
-    return float(np.min(np.minimum(q - lo, hi - q) / (hi - lo)))
+    return float(np.min(model.limits.margin(q)))
 
 
 def score(frame: str, index: int, pose: Pose, nominal: Pose, arm: str, task: m.Task | None,

@@ -51,6 +51,12 @@ class JointLimits:
     ddq_max: np.ndarray
     dddq_max: np.ndarray
 
+    def margin(self, q: np.ndarray) -> np.ndarray:
+        """Each joint's distance to its nearer position limit as a fraction of its range,
+        ``min(q − q_min, q_max − q) / (q_max − q_min)`` (0 at a limit, 0.5 mid-range), for q
+        of any leading shape (..., 7)."""
+        return np.minimum(q - self.q_min, self.q_max - q) / (self.q_max - self.q_min)
+
 
 PANDA_LIMITS = JointLimits(
     panda.Q_MIN, panda.Q_MAX, panda.DQ_MAX, panda.TAU_MAX, panda.DDQ_MAX, panda.DDDQ_MAX
