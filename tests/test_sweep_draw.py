@@ -61,7 +61,7 @@ def test_a_turn_turns_the_handle_and_the_grasp_side_with_the_object(scene):
     d = dr.draw(scene, _fixed(caquelon__yaw=30.0, wine_bottle__yaw=-30.0), 0)
     before, after = world_objects(scene), world_objects(d.scene)
     c = scene.objects["caquelon"].position
-    Rz = quat.to_matrix(se.yaw_quaternion(math.radians(30.0)))
+    Rz = quat.to_matrix(quat.from_axis_angle((0.0, 0.0, 1.0), math.radians(30.0)))
     assert np.allclose(after["caquelon.handle"].position, c + Rz @ (before["caquelon.handle"].position - c))
     assert math.degrees(quat.angle_between(after["caquelon.handle"].orientation,
                                            before["caquelon.handle"].orientation)) == pytest.approx(30.0)
