@@ -1,0 +1,65 @@
+"""The pinhole camera of fondue_cli.backends.camera against PyBullet's own renderer: what K
+says a point projects to is where the segmentation sees it, and back-projected depth lands on
+the surfaces that were rendered."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from fondue_cli.backends import camera as cam
+from fondue_cli.geometry import quaternion as quat
+
+
+@pytest.fixture
+def client():
+    cid = pb.connect(pb.DIRECT)
+    yield cid
+    pb.disconnect(cid)
+
+
+def _box(cid: int, half, position) -> int:
+    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+    return pb.createMultiBody(0.0, shape, -1, position, physicsClientId=cid)
+
+
+def test_look_at_is_a_right_handed_optical_frame():
+    q = cam.look_at(np.array([1.0, 0.2, 1.5]), np.array([0.5, 0.0, 0.0]))
+    R = quat.to_matrix(q)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+    assert R[:, 2] @ np.array([-0.5, -0.2, -1.5]) / np.linalg.norm([0.5, 0.2, 1.5]) == pytest.approx(1.0)
+    assert R[2, 1] < 0  # the image's y (down) points down in the world
+
+
+@pytest.mark.parametrize("k", [cam.Intrinsics.from_fov(160, 120, 50.0, 0.1, 4.0),
+                               cam.Intrinsics(150, 100, 140.0, 120.0, 60.3, 41.7, 0.1, 4.0)])
+def test_a_small_cube_is_seen_where_K_projects_it(client, k):
+    eye, centre = np.array([0.3, -0.2, 1.2]), np.array([0.05, 0.04, 0.0])
+    q = cam.look_at(eye, np.zeros(3))
+    body = _box(client, [0.012] * 3, centre)
+    f = cam.render(client, "c", 0.0, eye, q, k)
+    assert f.rgb is not None and f.rgb.shape == (k.height, k.width, 3) and f.rgb.dtype == np.uint8
+    assert f.body is not None and f.depth is not None
+    rows, cols = np.nonzero(f.body == body)
+    assert len(rows) > 3
+    c = quat.to_matrix(q).T @ (centre - eye)
+    u, v = k.fx * c[0] / c[2] + k.cx, k.fy * c[1] / c[2] + k.cy
+    assert abs(cols.mean() - u) < 0.6 and abs(rows.mean() - v) < 0.6
+    assert np.all(f.link[f.body == body] == -1)
+
+
+def test_back_projected_depth_lies_on_the_rendered_faces(client):
+    k = cam.Intrinsics.from_fov(200, 150, 45.0, 0.1, 4.0)
+    eye = np.array([0.6, 0.4, 1.0])
+    q = cam.look_at(eye, np.array([0.0, 0.0, 0.0]))
+    body = _box(client, [0.1, 0.07, 0.05], [0.0, 0.0, 0.05])
+    f = cam.render(client, "c", 0.0, eye, q, k)
+    pts = cam.to_world(cam.back_project(f.depth, k, f.body == body), eye, q)
+    assert len(pts) > 500
+    # every point is on the box's surface: on one face, within the box
+    d = np.abs(pts - [0.0, 0.0, 0.05]) - [0.1, 0.07, 0.05]
+    assert np.abs(d.max(axis=1)).max() < 2e-3
+    top = pts[pts[:, 2] > 0.099]
+    assert len(top) > 100 and np.abs(top[:, 2] - 0.1).max() < 1e-3
+    assert np.isnan(f.depth[f.body == -1]).all()
