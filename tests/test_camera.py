@@ -1,6 +1,6 @@
-"""The pinhole camera of fondue_cli.backends.camera against PyBullet's own renderer: what K
-says a point projects to is where the segmentation sees it, and back-projected depth lands on
-the surfaces that were rendered."""
+"""The pinhole camera (fondue_cli.geometry.pinhole, rendered by fondue_cli.backends.camera)
+against PyBullet's own renderer: what K says a point projects to is where the segmentation sees
+it, and back-projected depth lands on the surfaces that were rendered."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import pybullet as pb
 import pytest
 
 from fondue_cli.backends import camera as cam
+from fondue_cli.geometry import pinhole
 from fondue_cli.geometry import quaternion as quat
 
 
@@ -25,18 +26,18 @@ def _box(cid: int, half, position) -> int:
 
 
 def test_look_at_is_a_right_handed_optical_frame():
-    q = cam.look_at(np.array([1.0, 0.2, 1.5]), np.array([0.5, 0.0, 0.0]))
+    q = pinhole.look_at(np.array([1.0, 0.2, 1.5]), np.array([0.5, 0.0, 0.0]))
     R = quat.to_matrix(q)
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
     assert R[:, 2] @ np.array([-0.5, -0.2, -1.5]) / np.linalg.norm([0.5, 0.2, 1.5]) == pytest.approx(1.0)
     assert R[2, 1] < 0  # the image's y (down) points down in the world
 
 
-@pytest.mark.parametrize("k", [cam.Intrinsics.from_fov(160, 120, 50.0, 0.1, 4.0),
-                               cam.Intrinsics(150, 100, 140.0, 120.0, 60.3, 41.7, 0.1, 4.0)])
+@pytest.mark.parametrize("k", [pinhole.Intrinsics.from_fov(160, 120, 50.0, 0.1, 4.0),
+                               pinhole.Intrinsics(150, 100, 140.0, 120.0, 60.3, 41.7, 0.1, 4.0)])
 def test_a_small_cube_is_seen_where_K_projects_it(client, k):
     eye, centre = np.array([0.3, -0.2, 1.2]), np.array([0.05, 0.04, 0.0])
-    q = cam.look_at(eye, np.zeros(3))
+    q = pinhole.look_at(eye, np.zeros(3))
     body = _box(client, [0.012] * 3, centre)
     f = cam.render(client, "c", 0.0, eye, q, k)
     assert f.rgb is not None and f.rgb.shape == (k.height, k.width, 3) and f.rgb.dtype == np.uint8
@@ -50,12 +51,14 @@ def test_a_small_cube_is_seen_where_K_projects_it(client, k):
 
 
 def test_back_projected_depth_lies_on_the_rendered_faces(client):
-    k = cam.Intrinsics.from_fov(200, 150, 45.0, 0.1, 4.0)
+    k = pinhole.Intrinsics.from_fov(200, 150, 45.0, 0.1, 4.0)
     eye = np.array([0.6, 0.4, 1.0])
-    q = cam.look_at(eye, np.array([0.0, 0.0, 0.0]))
+    q = pinhole.look_at(eye, np.array([0.0, 0.0, 0.0]))
     body = _box(client, [0.1, 0.07, 0.05], [0.0, 0.0, 0.05])
-    f = cam.render(client, "c", 0.0, eye, q, k)
-    pts = cam.to_world(cam.back_project(f.depth, k, f.body == body), eye, q)
+    f = cam.render(client, "c", 0.0, eye, q, k, labels={(body, -1): 3})
+    assert f.segmentation is not None and set(np.unique(f.segmentation)) == {0, 3}
+    assert np.array_equal(f.segmentation == 3, f.body == body)
+    pts = pinhole.to_world(pinhole.back_project(f.depth, k, f.body == body), eye, q)
     assert len(pts) > 500
     # every point is on the box's surface: on one face, within the box
     d = np.abs(pts - [0.0, 0.0, 0.05]) - [0.1, 0.07, 0.05]

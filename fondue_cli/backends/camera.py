@@ -1,87 +1,21 @@
-"""A pinhole camera rendered by PyBullet: intrinsics, the optical frame, images, back-projection.
-
-Conventions (those of ROS ``sensor_msgs/CameraInfo``, Foxglove's ``CameraCalibration`` and
-Rerun's ``Pinhole``, so that every viewer reads the same numbers):
-
-* the **optical frame**: x to the right of the image, y down, z forward (out of the lens);
-  a camera's pose ``(p, q)`` is that frame's pose in the world (``q`` as [w, x, y, z]);
-* **intrinsics** ``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` in pixels with pixel *centres*
-  at integer coordinates (OpenCV's convention): a point ``c = (x, y, z)`` of the optical frame
-  is seen at column ``u = fx x / z + cx`` and row ``v = fy y / z + cy``;
-* **depth** is ``z`` of the optical frame in metres (not the range along the ray), NaN where
-  the ray meets nothing before ``far``;
-* **segmentation**: the PyBullet body seen at each pixel (-1: none) and its link (-1: the base).
+"""A pinhole camera rendered by PyBullet (the model: :mod:`fondue_cli.geometry.pinhole`).
 
 PyBullet's renderer takes OpenGL matrices (camera looking along its −z, y up, column-major).
 :func:`view_matrix` and :func:`projection_matrix` build them from the optical pose and ``K``;
-:func:`linear_depth` undoes OpenGL's depth buffer.
+:func:`linear_depth` undoes OpenGL's depth buffer; :func:`render` returns a
+:class:`~fondue_cli.geometry.pinhole.Frame` whose ``body``/``link`` are PyBullet's ids and
+whose ``segmentation`` maps them to stable labels through a lookup table.
 """
 
 from __future__ import annotations
-
-import math
-from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.geometry.pinhole import DEPTH, IMAGES, RGB, SEGMENTATION, Frame, Intrinsics
 
-RGB, DEPTH, SEGMENTATION = "rgb", "depth", "segmentation"
-IMAGES = (RGB, DEPTH, SEGMENTATION)
 TINY, OPENGL = "tiny", "opengl"  # PyBullet's CPU renderer; its hardware one (EGL or a window)
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Image size (pixels), focal lengths and principal point (pixels), clipping planes (m)."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    near: float = 0.05
-    far: float = 5.0
-
-    @classmethod
-    def from_fov(cls, width: int, height: int, fov_deg: float, near: float = 0.05,
-                 far: float = 5.0) -> Intrinsics:
-        """Square pixels, the principal point at the image's centre and ``fov_deg`` the
-        *vertical* field of view: ``fy = fx = (height / 2) / tan(fov / 2)``,
-        ``cx = (width − 1) / 2``, ``cy = (height − 1) / 2``."""
-        f = 0.5 * height / math.tan(0.5 * math.radians(fov_deg))
-        return cls(int(width), int(height), f, f, 0.5 * (width - 1), 0.5 * (height - 1),
-                   float(near), float(far))
-
-    @property
-    def K(self) -> np.ndarray:
-        """The 3×3 camera matrix."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    @property
-    def P(self) -> np.ndarray:
-        """The 3×4 projection matrix of ``CameraInfo`` (a monocular camera: ``[K | 0]``)."""
-        return np.hstack([self.K, np.zeros((3, 1))])
-
-
-@dataclass
-class Frame:
-    """What a camera saw at time ``t``: the images asked for (the others None).
-
-    ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 m; ``body`` and ``link`` (H, W) int32.
-    """
-
-    camera: str
-    t: float
-    position: np.ndarray  # (3,) the optical frame's origin in the world
-    orientation: np.ndarray  # (4,) [w, x, y, z], the optical frame in the world
-    intrinsics: Intrinsics
-    rgb: np.ndarray | None = None
-    depth: np.ndarray | None = None
-    body: np.ndarray | None = None
-    link: np.ndarray | None = None
 
 
 def view_matrix(p: np.ndarray, q: np.ndarray) -> list[float]:
@@ -132,8 +66,12 @@ def linear_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
 
 
 def render(client: int, camera: str, t: float, p: np.ndarray, q: np.ndarray, k: Intrinsics,
-           images: tuple[str, ...] = IMAGES, renderer: str = TINY) -> Frame:
-    """Render the images of a camera at optical pose ``(p, q)`` in PyBullet ``client``."""
+           images: tuple[str, ...] = IMAGES, renderer: str = TINY,
+           labels: dict[tuple[int, int], int] | None = None) -> Frame:
+    """Render the images of a camera at optical pose ``(p, q)`` in PyBullet ``client``.
+
+    ``labels`` maps PyBullet's ``(body, link)`` (link −1: the base) to a stable label for
+    ``frame.segmentation`` (uint16); ``(body, None)``-less pairs it does not name get 0."""
     flags = pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if SEGMENTATION in images else pb.ER_NO_SEGMENTATION_MASK
     kind = pb.ER_BULLET_HARDWARE_OPENGL if renderer == OPENGL else pb.ER_TINY_RENDERER
     w, h, rgba, depth, seg = pb.getCameraImage(k.width, k.height, view_matrix(p, q), projection_matrix(k, renderer),
@@ -148,33 +86,14 @@ def render(client: int, camera: str, t: float, p: np.ndarray, q: np.ndarray, k: 
         body = np.where(s < 0, -1, s & ((1 << 24) - 1))
         link = np.where(s < 0, -1, (s >> 24) - 1)
         frame.body, frame.link = body.astype(np.int32), link.astype(np.int32)
+        if labels is not None:
+            frame.segmentation = segment(frame.body, frame.link, labels)
     return frame
 
 
-def back_project(depth: np.ndarray, k: Intrinsics, mask: np.ndarray | None = None) -> np.ndarray:
-    """The optical-frame points (N, 3) of the pixels in ``mask`` (all with a depth if None):
-    ``x = (u − cx) z / fx``, ``y = (v − cy) z / fy``, ``z = depth[v, u]``."""
-    ok = np.isfinite(depth)
-    if mask is not None:
-        ok &= mask
-    v, u = np.nonzero(ok)
-    z = depth[v, u].astype(np.float64)
-    return np.column_stack([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z])
-
-
-def to_world(points: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Optical-frame points (N, 3) in the world: ``R c + p``."""
-    return points @ quat.to_matrix(np.asarray(q, float)).T + np.asarray(p, float)
-
-
-def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """The optical frame's orientation [w, x, y, z] of a camera at ``eye`` looking at ``target``
-    with the world's ``up`` at the top of the image: ``z = (target − eye)/‖·‖``,
-    ``x = z × up / ‖·‖`` (to the right), ``y = z × x`` (down)."""
-    z = np.asarray(target, float) - np.asarray(eye, float)
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, float))
-    if np.linalg.norm(x) < 1e-9:  # looking straight along up: the image's top is the world's +x
-        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
-    x /= np.linalg.norm(x)
-    return quat.from_matrix(np.column_stack([x, np.cross(z, x), z]))
+def segment(body: np.ndarray, link: np.ndarray, labels: dict[tuple[int, int], int]) -> np.ndarray:
+    """The stable label (uint16) of every pixel: ``labels[(body, link)]``, 0 where unnamed."""
+    out = np.zeros(body.shape, np.uint16)
+    for (b, lk), label in labels.items():
+        out[(body == b) & (link == lk)] = label
+    return out
