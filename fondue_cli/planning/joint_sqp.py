@@ -122,6 +122,13 @@ def _merit(arms: list[Arm], rows: list[ClearanceRow], d_min: float, post: dict[s
     """cost + PENALTY · violation at the current knots (the QP's objective at α = 0)."""
     K, h = arms[0].path.K, arms[0].path.knot_dt
     _, c = _smoothness(arms, K, h, post, posture_weight)
+    return float(c @ c) + PENALTY * violation(arms, rows, d_min)
+
+
+def violation(arms: list[Arm], rows: list[ClearanceRow], d_min: float) -> float:
+    """How far the knots break the QP's rows (rad, rad, m summed): positions beyond the
+    limits less ρ, steps beyond f h q̇_max, clearances below d_min (0: every row met)."""
+    K, h = arms[0].path.K, arms[0].path.knot_dt
     bad = 0.0
     for a in arms:
         lim = a.model.limits  # the arm's robot's (panda or fr3)
@@ -131,8 +138,7 @@ def _merit(arms: list[Arm], rows: list[ClearanceRow], d_min: float, post: dict[s
         bad += float(np.sum(np.maximum(q - hi, 0.0)) + np.sum(np.maximum(lo - q, 0.0)))
         if K > 1:
             bad += float(np.sum(np.maximum(np.abs(np.diff(q, axis=0)) - v_lim, 0.0)))
-    bad += sum(max(d_min - r.distance, 0.0) for r in rows)
-    return float(c @ c) + PENALTY * bad
+    return bad + sum(max(d_min - r.distance, 0.0) for r in rows)
 
 
 def _smoothness(arms: list[Arm], K: int, h: float, posture: dict[str, np.ndarray],

@@ -27,11 +27,11 @@ import time
 import numpy as np
 
 from fondue_cli.exceptions import JointPlanError
-from fondue_cli.planning.joint_clearance import ClearanceModel
+from fondue_cli.planning.joint_clearance import ClearanceModel, clearance_rows_at
 from fondue_cli.planning.joint_figures import POSE_TOLERANCE, JointTrajectory, check, figures
 from fondue_cli.planning.joint_rollout import rollouts
 from fondue_cli.planning.joint_samples import Arm, HandPath
-from fondue_cli.planning.joint_sqp import JointPlanStats, optimise
+from fondue_cli.planning.joint_sqp import JointPlanStats, optimise, violation
 from fondue_cli.robot.model import PandaModel
 
 #: ω² (s⁻²) of the posture term ω⁴ ∫‖q − q_post‖² dt against ∫‖q̈‖² dt: a pull as soft as a
@@ -101,6 +101,7 @@ def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str,
             raise JointPlanError("unreachable", a.name, 0.0,
                                  f"arm '{a.name}': no configuration within the joint limits reaches the start "
                                  "pose and follows the path from it")
+    options = _ranked(arms, options, fixed, clearance, d_min)
     first: JointPlanError | None = None
     while True:
         try:
@@ -114,6 +115,36 @@ def plan_joints(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str,
                 raise first from None
     stats.seconds = time.perf_counter() - t0
     return out, stats
+
+
+def _ranked(arms: list[Arm], options: dict, fixed: set[str], clearance: ClearanceModel | None,
+            d_min: float) -> dict:
+    """The start each free arm's SQP begins from. The seeds' roll-outs (each arm's first
+    option, set) are kept when they meet every row (:func:`~.joint_sqp.violation` 0);
+    otherwise each free arm takes, of its candidate roll-outs (at most MAX_STARTS), the one
+    whose smallest joint margin ``f = min_kj margin(q_k)_j`` is largest, and tries the others
+    in that order after it. A clearance or a speed the roll-out breaks the self-motion
+    mends in a few QPs; a path that runs along a joint limit it mends slowly or not at all
+    (measured on tasks/bottle-tilt.yaml: the seed's roll-out, 2.3 cm into the pot, took 20
+    QPs to a plan of margin f = 0.106; the roll-out of largest margin, f = 0.101 and 2.2 cm
+    in, took 10 to f = 0.123)."""
+    free = [a for a in arms if a.name not in fixed]
+    if not free or violation(arms, clearance_rows_at(arms, clearance, d_min, set()), d_min) <= 0.0:
+        return options
+    out = dict(options)
+    for a in free:
+        found = [a.q_k.copy()] + [a.q_k.copy() for _ in options[a.name]]
+        found.sort(key=lambda q: -float(a.model.limits.margin(q).min()))  # stable: ties keep their order
+        a.q_k = found[0]
+        out[a.name] = _replay(a, found[1:])
+    return out
+
+
+def _replay(a: Arm, found: list[np.ndarray]):
+    """Options (arm.q_k set) from roll-outs already made."""
+    for q in found:
+        a.q_k = q.copy()
+        yield
 
 
 def roll_out(paths: dict[str, tuple[PandaModel, HandPath]], starts: dict[str, np.ndarray], *,
