@@ -9,7 +9,8 @@ One run prints one table. The task is benchmarks/bimanual.yaml: two arms, 5 s, a
 halfspace (at every 1 ms sample) and a via, planned at knot_dt = 50, 20, 10 ms in both QP
 forms, and in the sparse form at full resolution (knot_dt = dt = 1 ms, K = 5001). Build =
 constraint rows and QP matrices; solve = Clarabel plus the polish. Then `fondue plan` of
-every example task, process start to exit (median of 3).
+every example task, process start to exit (median of 3 after one that compiles the bytecode;
+wall and CPU time: on a loaded machine the wall time grows with the load).
 
 Targets (issue 2): sparse >= 50x faster than condensed at 10 ms; the full-resolution
 bimanual plan < 1 s; `fondue plan` of any example < 2 s. The thesis (3.1): a QP with more
@@ -52,14 +53,26 @@ def plan_once(knot_dt: float, form: str) -> dict:
             "rows": s.equalities + s.inequalities, "plan": plan}
 
 
-def cli_seconds(task: Path, repeat: int = 3) -> float:
-    times = []
+def cli_seconds(task: Path, repeat: int = 3) -> tuple[float, float]:
+    """`fondue plan TASK`, process start to exit: the median wall time and the median CPU time
+    (user + system) of ``repeat`` runs, after one untimed run that compiles the bytecode, as a
+    user's Python does on its first run (``PYTHONDONTWRITEBYTECODE`` is dropped for the child).
+    The CPU time is what a quiet machine's wall time would be; on a loaded one the wall time
+    grows with the load, the CPU time much less."""
+    import resource
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    cmd = [sys.executable, "-m", "fondue_cli", "plan", str(task)]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT, env=env)
+    walls, cpus = [], []
     for _ in range(repeat):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "fondue_cli", "plan", str(task)], check=True,
-                       stdout=subprocess.DEVNULL, cwd=ROOT)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT, env=env)
+        walls.append(time.perf_counter() - t0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 #: main before whole-arm planning was merged (7fc894d^1): point-only plans, the recipe's
@@ -171,15 +184,16 @@ def main() -> None:
         print(f"{'sparse vs condensed at knot_dt = 10 ms (total)':<60} {'>= 50x':>8} {ratio:>9.0f}x")
     print(f"{'full-resolution bimanual plan (plan_task)':<60} {'< 1 s':>8} {full['wall']:>9.3f}s")
     whole_arm()
-    worst = 0.0
+    worst, worst_cpu = 0.0, 0.0
     for task in sorted(p for p in (ROOT / "tasks").glob("*.yaml") if not is_recipe(p)):
         try:
-            s = cli_seconds(task)
+            s, cpu = cli_seconds(task)
         except subprocess.CalledProcessError:
             continue  # a task this version cannot plan
-        worst = max(worst, s)
-        print(f"{'fondue plan ' + task.name + ' (process start to exit)':<60} {'< 2 s':>8} {s:>9.3f}s")
-    print(f"{'fondue plan, slowest example':<60} {'< 2 s':>8} {worst:>9.3f}s")
+        worst, worst_cpu = max(worst, s), max(worst_cpu, cpu)
+        print(f"{'fondue plan ' + task.name + ' (process start to exit)':<60} {'< 2 s':>8} {s:>9.3f}s"
+              f"  ({cpu:.3f} s CPU)")
+    print(f"{'fondue plan, slowest example':<60} {'< 2 s':>8} {worst:>9.3f}s  ({worst_cpu:.3f} s CPU)")
     if "--recipe" in sys.argv:
         i = sys.argv.index("--recipe")
         rev = sys.argv[i + 1] if i + 1 < len(sys.argv) and not sys.argv[i + 1].startswith("-") else BASELINE
