@@ -45,6 +45,10 @@ HAND_POINTS: dict[str, tuple[float, float, float]] = {
 }
 #: The arm base frame (the frame placed in the world by a base placement).
 BASE_FRAME = "panda_link0"
+#: The links of the URDF, base to fingers (a camera may be mounted on any; checked against the
+#: URDF in tests/test_cameras_format.py). PyBullet's copy adds ``*_inertia`` links (not listed).
+LINK_NAMES: tuple[str, ...] = tuple(f"panda_link{i}" for i in range(9)) + (
+    "panda_hand", "panda_hand_tcp", "panda_leftfinger", "panda_rightfinger")
 #: Number of arm joints.
 NQ = 7
 

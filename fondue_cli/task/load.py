@@ -22,6 +22,7 @@ from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import limits_of
 from fondue_cli.task import model as m
+from fondue_cli.task.cameras import read_cameras
 from fondue_cli.task.constraints import ConstraintReader
 from fondue_cli.task.poses import MAX_CLEARANCE, read_contacts, read_objects, read_orientation, read_pose
 from fondue_cli.task.reach import check_reach as reach
@@ -43,7 +44,8 @@ MAX_BANDWIDTH = 200.0  # rad/s: tracking.bandwidth of a 1 kHz loop
 
 # The keys of each mapping (docs/task-format.md); the JSON Schemas are made from them.
 TASK_KEYS = Keys(("fondue", "duration", "arms"),
-                 ("name", "dt", "system", "planner", "constraints", "tracking", "objects", "allow_contact"))
+                 ("name", "dt", "system", "planner", "constraints", "tracking", "objects", "allow_contact",
+                  "cameras"))
 #: a recipe's motion step: the scene gives the objects, the recipe the version
 MOTION_KEYS = Keys(("duration", "arms"),
                    ("name", "dt", "system", "planner", "constraints", "tracking", "allow_contact"))
@@ -144,6 +146,7 @@ class _TaskBuilder:
         tracking = self._tracking(top.get("tracking"))
         allowed = read_contacts(r, top.get("allow_contact"), self.objects, self.arm_names) \
             if "allow_contact" in top else ()
+        cameras = read_cameras(r, top.get("cameras"), self.arm_names) if "cameras" in top else {}
         if (name is None or duration is None or dt is None or system is None or knot_dt is None
                 or weight is None or tracking is None or arms is None):
             return None
@@ -151,6 +154,7 @@ class _TaskBuilder:
             file=self.file, name=name, duration=duration, dt=dt, system=system, knot_dt=knot_dt,
             control_weight=weight, arms=arms, constraints=tuple(constraints), tracking=tracking,
             objects=self.objects, text=self.text, clearance=clearance, allowed=allowed,
+            cameras=cameras,
         )
 
     def _planner(self, node: YNode | None) -> tuple[float | None, float | None, float | None]:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fondue_cli.errors import Mark
+from fondue_cli.task.cameras import CameraSpec
 
 
 @dataclass(frozen=True)
@@ -330,6 +331,8 @@ class Task:
     clearance: float | None = None  # m: planner.clearance (None: the planner's default, 2 cm)
     #: pairs of names that may touch (``allow_contact``): objects, ``table``, arms, ``arm:hand``...
     allowed: tuple[tuple[str, str], ...] = ()
+    #: the cameras (``cameras:``), by name (:mod:`fondue_cli.task.cameras`)
+    cameras: dict[str, CameraSpec] = field(default_factory=dict)
 
     @property
     def K(self) -> int:

@@ -18,6 +18,9 @@ A scene is what a recipe's goals are written relative to (docs/recipe-format.md)
         contents: {wine_ml: 70 * persons}      # numbers or expressions of the parameters
     sensors:
       pot_temperature: {model: caquelon, burner: burner}   # or {port: /dev/ttyUSB0}
+    cameras:                                   # fondue_cli.task.cameras
+      scene: {mount: world, position: [0.2, 0, 1.5], look_at: [0.55, 0, 0], width: 320, height: 240,
+              fov_deg: 60, rate_hz: 2}
 
 Poses may be written ``relative_to`` an object or one of its frames (``wine_bottle.grasp``).
 """
@@ -35,6 +38,7 @@ from fondue_cli.errors import Diagnostics, Mark
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.task import expressions as ex
 from fondue_cli.task import model as m
+from fondue_cli.task.cameras import CameraSpec, read_cameras
 from fondue_cli.task.load import BASE_KEYS, FORMAT_VERSION, ROBOTS
 from fondue_cli.task.poses import read_orientation, read_shape
 from fondue_cli.task.reader import Keys, Reader
@@ -44,7 +48,7 @@ CONTENTS = ("wine_ml", "cheese_g")  # what pours from one object into another
 SENSOR_PARAMETERS = ("power_w", "efficiency", "loss_w_per_k", "ambient_c")  # of the thermal model, all positive
 
 # The keys of each mapping (docs/recipe-format.md); the JSON Schemas are made from them.
-SCENE_KEYS = Keys(("arms",), ("fondue", "scene", "table", "objects", "sensors"))
+SCENE_KEYS = Keys(("arms",), ("fondue", "scene", "table", "objects", "sensors", "cameras"))
 TABLE_KEYS = Keys(("center", "size"), ("height",))
 SCENE_ARM_KEYS = Keys(("base",), ("robot",))
 SCENE_OBJECT_KEYS = Keys(("position",), ("orientation", "shape", "mass", "frames", "contents", "parts"))
@@ -101,6 +105,7 @@ class Scene:
     bases: dict[str, tuple[np.ndarray, np.ndarray]]  # arm -> (position, [w,x,y,z])
     objects: dict[str, ObjectSpec]
     sensors: dict[str, SensorSpec]
+    cameras: dict[str, CameraSpec] = field(default_factory=dict)  # fondue_cli.task.cameras
 
     def names(self) -> set[str]:
         """Names an expression of a recipe may read from the world."""
@@ -153,9 +158,12 @@ def read_scene(node: YNode | None, file: str, r: Reader, what: str = "the scene"
     bases = _bases(r, sm.get("arms"))
     objects = _objects(r, sm.get("objects"))
     sensors = _sensors(r, sm.get("sensors"), objects)
+    arms = sm.get("arms")
+    cameras = read_cameras(r, sm.get("cameras"), arms.keys() if isinstance(arms, YMap) else ()) \
+        if "cameras" in sm else {}
     if name is None or bases is None:
         return None
-    return Scene(file, name, table, bases, objects, sensors)
+    return Scene(file, name, table, bases, objects, sensors, cameras)
 
 
 def _table(r: Reader, node: YNode | None) -> Table | None:

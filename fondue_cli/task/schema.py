@@ -25,7 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from fondue_cli.exceptions import FondueException
+from fondue_cli.geometry.pinhole import IMAGES
 from fondue_cli.robot import panda
+from fondue_cli.task import cameras as cm
 from fondue_cli.task import constraints as c
 from fondue_cli.task import load as ld
 from fondue_cli.task import model as m
@@ -221,6 +223,35 @@ def _shape() -> Schema:
                     maxProperties=1)
 
 
+_CAMERAS = _named(_ref("camera"), "the cameras, by name (docs/recipe-format.md, Cameras)",
+                  propertyNames={"pattern": cm.NAME.pattern})
+
+
+def _camera() -> Schema:
+    pixels = _integer(1, cm.MAX_SIDE, "pixels")
+    mount = {"oneOf": [{"const": cm.WORLD, "description": "fixed in the world"}, _mapping(cm.MOUNT_KEYS, {
+        "arm": _ARM_NAME, "link": _choice(cm.LINKS, f"a link of the arm (default {cm.DEFAULT_LINK})")})]}
+    values = {
+        "mount": mount, "position": _vector(3, "m, the optical origin in the mount's frame"),
+        "look_at": _vector(3, "m, a point in the mount's frame"), "orientation": _ref("orientation"),
+        "width": pixels, "height": pixels,
+        "fov_deg": {"type": "number", "exclusiveMinimum": 0, "exclusiveMaximum": 180,
+                    "description": "the vertical field of view, degrees"},
+        **{k: _number("pixels", positive=k in ("fx", "fy")) for k in cm.INTRINSIC_KEYS},
+        "near": _number(f"m (default {cm.DEFAULT_NEAR:g})", positive=True),
+        "far": _number(f"m (default {cm.DEFAULT_FAR:g})", positive=True),
+        "images": {"type": "array", "items": _choice(IMAGES), "minItems": 1, "uniqueItems": True,
+                   "description": "the images taken (default all three)"},
+        "rate_hz": _number(f"images per second of simulated time (default {cm.DEFAULT_RATE_HZ:g})",
+                           positive=True, maximum=cm.MAX_RATE_HZ)}
+    focal = list(cm.INTRINSIC_KEYS)
+    rules = [{"oneOf": [{"required": ["fov_deg"], "not": {"anyOf": [{"required": [k]} for k in focal]}},
+                        {"required": focal, "not": {"required": ["fov_deg"]}}],
+              "description": "`fov_deg`, or all of fx, fy, cx, cy"},
+             {"not": {"required": ["look_at", "orientation"]}, "description": "at most one of look_at, orientation"}]
+    return _mapping(cm.CAMERA_KEYS, values, "a camera (docs/recipe-format.md, Cameras)", allOf=rules)
+
+
 def _pair() -> Schema:
     return {"type": "array", "items": _word(), "minItems": 2, "maxItems": 2}
 
@@ -244,7 +275,7 @@ def _definitions() -> dict[str, Schema]:
                                         "description": "pairs of things that may touch"},
     }
     task = {**common, "fondue": _VERSION, "arms": _named(_ref("arm"), "the arms, by name", minProperties=1),
-            "objects": _named(_ref("object"), "the objects, by name")}
+            "objects": _named(_ref("object"), "the objects, by name"), "cameras": _CAMERAS}
     motion = {**{k: v for k, v in common.items() if k in ld.MOTION_KEYS.all},
               "arms": _named(_ref("step_arm"), "the arms that move, by name (the scene's)", minProperties=1)}
     base = _mapping(ld.BASE_KEYS, {"position": _vector(3, "m"), "orientation": _ref("orientation")})
@@ -329,9 +360,11 @@ def _definitions() -> dict[str, Schema]:
                            "the arms, by name", minProperties=1),
             "objects": _named(_ref("scene_object"), "the objects, by name (no dots: OBJECT.FRAME)",
                               propertyNames={"pattern": r"^[^.]+$"}),
-            "sensors": _named(_ref("sensor"), "the sensors, by name")}, "a fondue scene (docs/recipe-format.md)"),
+            "sensors": _named(_ref("sensor"), "the sensors, by name"),
+            "cameras": _CAMERAS}, "a fondue scene (docs/recipe-format.md)"),
         "scene_object": _mapping(sc.SCENE_OBJECT_KEYS, scene_object),
         "sensor": _mapping(sc.SENSOR_KEYS, sensor, oneOf=[{"required": ["model"]}, {"required": ["port"]}]),
+        "camera": _camera(),
     }
 
 

@@ -62,3 +62,33 @@ objects:
   spatula_place: {position: [0.60, -0.51, 0.20]}
 sensors:
   pot_temperature: {model: caquelon, burner: burner}
+cameras:                                      # rendered in the simulator (docs/recipe-format.md, Cameras)
+  scene:                                      # over the table, a little towards its front: all of it in view
+    mount: world
+    position: [0.80, 0.0, 1.45]
+    look_at: [0.55, 0.0, 0.0]                 # the table's centre; the arms at the top of the image
+    width: 320
+    height: 240
+    fov_deg: 50
+    far: 3.0
+    rate_hz: 2
+  left_wrist:                                 # on the side of each hand, looking past the fingers
+    mount: {arm: left, link: panda_hand}
+    position: [0.065, 0.0, 0.03]
+    orientation: {rpy_deg: [0, -18, 0]}       # tilted towards the fingers' axis
+    width: 320
+    height: 240
+    fov_deg: 60
+    near: 0.02
+    far: 2.0
+    rate_hz: 2
+  right_wrist:
+    mount: {arm: right, link: panda_hand}
+    position: [0.065, 0.0, 0.03]
+    orientation: {rpy_deg: [0, -18, 0]}
+    width: 320
+    height: 240
+    fov_deg: 60
+    near: 0.02
+    far: 2.0
+    rate_hz: 2
