@@ -18,13 +18,18 @@ model has them locked; measured: one step then matches ABA of the locked model t
 * ``model_error``: friction and torque noise on the joints
   (:class:`~fondue_cli.robot.model_error.JointDisturbance`; the controller's inertias are
   perturbed by the run, :func:`~fondue_cli.robot.model_error.perturb_inertias`);
-* pushes (:meth:`SimBackend.push`): an external force on the tool for a while.
+* pushes (:meth:`SimBackend.push`): an external force on the tool for a while;
+* cameras (:meth:`SimBackend.attach_cameras`): rendered by another process
+  (:mod:`.camera_process`), fed at the start of every step with the state the last one left
+  (:meth:`~.camera_process.CameraRig.tick`: two comparisons when no camera is due);
+  :meth:`SimBackend.capture` takes one image now.
 """
 
 from __future__ import annotations
 
 import os
 import time as _time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Self
 
@@ -34,11 +39,14 @@ import pybullet as pb
 
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.geometry.pinhole import Frame
 from fondue_cli.robot import panda
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.model_error import JointDisturbance
+from fondue_cli.task.cameras import CameraSpec
 
 from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
+from .camera_process import AUTO, CameraRig, world_copy
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [10, 11]
@@ -158,6 +166,8 @@ class SimBackend:
         self._seen: tuple[float, str, str, float] | None = None
         self._arm_bodies = {a.body for a in self.arms}
         self._wall0 = _time.perf_counter()
+        #: the cameras' renderer (:meth:`attach_cameras`), None without cameras
+        self.cameras: CameraRig | None = None
 
     # ------------------------------------------------------------------ world
 
@@ -256,6 +266,8 @@ class SimBackend:
 
     def step(self) -> None:
         cid = self.cid
+        if self.cameras is not None:  # the state the last step left, at its time
+            self.cameras.tick(self.time)
         for a in self.arms:
             if a.mode == VELOCITY:
                 self._servo(a)
@@ -324,6 +336,11 @@ class SimBackend:
         return None
 
     def close(self) -> None:
+        if self.cameras is not None:
+            try:
+                self.cameras.close()
+            finally:
+                self.cameras = None
         if self.cid is not None and self.cid >= 0:
             try:
                 pb.disconnect(physicsClientId=self.cid)
@@ -332,6 +349,35 @@ class SimBackend:
             self.cid = -1
 
     # ------------------------------------------------------------------ extras of the simulator
+
+    def attach_cameras(self, cameras: Mapping[str, CameraSpec], sink: Callable[[Frame], None] | None = None, *,
+                       periodic: bool = True, renderer: str = AUTO,
+                       warn: Callable[[str], None] | None = None) -> CameraRig:
+        """Render ``cameras`` (a scene's or a task's) in another process and hand every frame
+        to ``sink(frame)``: at their rates (``periodic``), else only when :meth:`capture`
+        asks (the renderer then starts with the first). A renderer that cannot start or
+        dies is a warning (``warn``): the run goes on without images."""
+        for spec in cameras.values():
+            if spec.arm is not None and spec.arm not in self.arm_names:
+                raise FondueError(f"camera '{spec.name}' is mounted on arm '{spec.arm}', which this "
+                                  f"simulation has not (its arms: {', '.join(self.arm_names)})", exit_code=2)
+        rig = CameraRig(self, world_copy(self, list(cameras.values()), renderer), sink, periodic=periodic,
+                        warn=warn)
+        self.cameras = rig
+        if periodic and cameras:
+            try:
+                rig.start()
+            except FondueError as err:
+                rig.stopped = str(err)
+                rig.close()
+                (warn or (lambda m: None))(f"warning: {err}; the run goes on without camera images")
+        return rig
+
+    def capture(self, name: str) -> Frame:
+        """An image of camera ``name`` now, waited for (:meth:`attach_cameras` first)."""
+        if self.cameras is None:
+            raise FondueError(f"there is no camera '{name}': this simulation has no cameras", exit_code=2)
+        return self.cameras.capture(name)
 
     def watch_clearance(self, every: int = WATCH_EVERY, reach: float = WATCH_REACH) -> None:
         """Measure, every ``every`` steps, the smallest distance PyBullet sees (its closest

@@ -30,6 +30,8 @@ from fondue_cli.task.model import CONTROLLERS
               help="Draw the run (paths, tracking errors, torques) into a PNG.")
 @click.option("--report", "report_file", type=click.Path(dir_okay=False),
               help="Write the run report (JSON, see docs/run-report.md).")
+@click.option("--no-cameras", "no_cameras", is_flag=True,
+              help="Render none of the task's or the scene's cameras (docs/run-report.md, Cameras).")
 @click.option("--from-step", type=int, default=0, show_default=True,
               help="Recipes: start at this step (with --resume, from a failed run's saved state).")
 @click.option("--resume", type=click.Path(dir_okay=False, exists=True),
@@ -55,7 +57,8 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         seed: int, log_file: str | None, plot_file: str | None, report_file: str | None,
         from_step: int, resume: str | None, thermometer: str = "model",
         perturb_seed: int | None = None, fidelity: str = "physics", vary: tuple[str, ...] = (),
-        robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False) -> None:
+        robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False,
+        no_cameras: bool = False) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
 
     With --backend franka, on real Pandas (or `fondue fci-sim`) through pylibfranka at 1 kHz:
@@ -94,10 +97,11 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
             return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
                               log_file=log_file, plot_file=plot_file, report_file=report_file,
-                              from_step=from_step, resume=resume, thermometer=thermometer)
+                              from_step=from_step, resume=resume, thermometer=thermometer,
+                              cameras=not no_cameras)
     # lazy: the run loop, trackers and PyBullet, ~0.3 s, not needed for a recipe
     from fondue_cli.run.session import run_file
 
     run_file(task_file, backend=backend, controller=controller, model_error=model_error, seed=seed,
              log_file=log_file, plot_file=plot_file, report_file=report_file, gui=gui, robots=robots,
-             realtime=realtime, recover=recover, echo=click.echo)
+             realtime=realtime, recover=recover, cameras=not no_cameras, echo=click.echo)

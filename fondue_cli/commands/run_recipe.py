@@ -14,14 +14,17 @@ from fondue_cli.output.atomic import write_text
 
 def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
                log_file: str | None, plot_file: str | None, report_file: str | None,
-               from_step: int, resume: str | None, thermometer: str = "model") -> None:
-    """Run a recipe; exit code 4 when a step failed (the arms are then held still)."""
+               from_step: int, resume: str | None, thermometer: str = "model", cameras: bool = True) -> None:
+    """Run a recipe; exit code 4 when a step failed (the arms are then held still). The
+    scene's cameras are rendered at their rates (``cameras``; else only when a step asks for
+    an image)."""
     # lazy, like this module (cli.LazyGroup): the recipe runner and PyBullet world, ~1 s
     from fondue_cli.commands.progress import RecipeProgress
     from fondue_cli.recipe.log import RecipeLog
     from fondue_cli.recipe.report import build_recipe_report, format_recipe_summary
     from fondue_cli.recipe.runner import RecipeRunner, _placeholder_task
     from fondue_cli.recipe.world import RecipeWorld, restore, snapshot
+    from fondue_cli.run.report import camera_lines
     from fondue_cli.task.recipe import load_recipe
     from fondue_cli.task.scene import world_objects
 
@@ -44,18 +47,28 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
             task = dataclasses.replace(task, objects=world_objects(recipe.scene), text=recipe.text, file=recipe.file)
             log = RecipeLog(log_file, recipe, task, info={"backend": "sim", "controller": controller,
                                                           "model_error": model_error, "recipe": recipe.name})
+        rig = None
+        if recipe.scene.cameras:
+            frame_sink = None
+            # >>> camlog: connect the log here: frame_sink = log.writer.write_frame,
+            #     and log.writer.set_labels(rig.labels) after attach_cameras
+            rig = world.attach_cameras(recipe.scene.cameras, frame_sink, periodic=cameras, warn=click.echo)
         with RecipeProgress() as progress:
             runner = RecipeRunner(recipe, world, controller, model_error, seed, progress=progress, log=log)
             result = runner.run(from_step)
         ctrl = controller or "osc"
+        if rig is not None:
+            rig.close()  # the frames still in flight go to the sink now
         report = build_recipe_report(result, world, ctrl, "sim", model_error, log_file)
+        if rig is not None and (cameras or any(rig.frames)):
+            report["cameras"] = rig.figures()
         if log is not None:
             report["log"] = str(log.close(report))
         state_file = None
         if not result.ok:
             state_file = Path(f"{recipe.name}.resume.json")
             write_text(state_file, json.dumps(snapshot(world)))
-    click.echo(format_recipe_summary(report))
+    click.echo("\n".join([format_recipe_summary(report)] + camera_lines(report.get("cameras"))))
     if plot_file:
         # lazy: matplotlib, ~0.6 s, for --plot only
         from fondue_cli.recipe.plot import plot_recipe

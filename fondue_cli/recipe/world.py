@@ -293,6 +293,8 @@ class RecipeWorld(SimBackend):
         qs = [np.array([s[0] for s in pb.getJointStates(x.body, ARM_JOINTS, physicsClientId=self.cid)])
               for x in self.arms]
         for _ in range(int(round(GRIPPER_SECONDS / self.dt))):
+            if self.cameras is not None:  # these steps are not step(): feed the cameras here
+                self.cameras.tick(self.time)
             for x, q in zip(self.arms, qs):  # the arms stay exactly where they are
                 for j in range(7):
                     pb.resetJointState(x.body, j, float(q[j]), 0.0, physicsClientId=self.cid)

@@ -124,6 +124,21 @@ def clearance_figures(result: RunResult) -> dict[str, Any]:
     return out
 
 
+def camera_lines(cameras: dict[str, Any] | None) -> list[str]:
+    """The report's ``cameras`` for people: frames and drops per camera, the renderer."""
+    if not cameras:
+        return []
+    each = ", ".join(f"{name} {c['frames']}" + (f" ({c['dropped']} dropped: the renderer was behind)"
+                                                 if c["dropped"] else "")
+                     for name, c in cameras["cameras"].items())
+    line = f"  cameras: {each} frames"
+    if cameras["renderer"]:
+        line += f"; {cameras['renderer']} renderer"
+    if cameras["stopped"]:
+        line += f"; the renderer stopped: {cameras['stopped']}"
+    return [line]
+
+
 def format_summary(report: dict[str, Any]) -> str:
     """The same figures for people."""
     lines = [f"{report['task']}: {report['controller']} on {report['backend']}"
@@ -158,6 +173,7 @@ def format_summary(report: dict[str, Any]) -> str:
         rtf = report["real_time_factor"]
         lines.append(f"  control step median {cs['median']:.0f} µs, p99 {cs['p99']:.0f} µs; "
                      f"real-time factor {rtf:.1f}" if rtf else "")
+    lines += camera_lines(report.get("cameras"))
     if report["log"]:
         lines.append(f"  log: {report['log']}")
     lines += _realtime_lines(report.get("realtime") or {})

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 from fondue_cli.backends.sim import ArmSpec, SimBackend
 from fondue_cli.errors import FondueError
+from fondue_cli.geometry.pinhole import Frame, Labels
 from fondue_cli.logs.run_sink import McapSink
 from fondue_cli.output.atomic import write_text
 from fondue_cli.task import model as tm
@@ -27,13 +28,19 @@ def run_file(task_file: str, *, backend: str = "sim", controller: str | None = N
              model_error: float = 0.0, seed: int = 0, log_file: str | None = None,
              plot_file: str | None = None, report_file: str | None = None, gui: bool = False,
              robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False,
-             echo: Callable[[str], None] = print) -> None:
+             cameras: bool = True, echo: Callable[[str], None] = print) -> None:
     """Run the task in ``task_file`` on ``backend`` (sim | franka) and finish (see the module
-    docstring); raises :class:`~fondue_cli.errors.FondueError` with the exit code."""
+    docstring); raises :class:`~fondue_cli.errors.FondueError` with the exit code.
+
+    The task's cameras (``cameras``: on) are rendered in the simulator only: on the robots
+    they are skipped with a warning (docs/run-report.md, "Cameras")."""
     if log_file and not log_file.endswith((".mcap", ".npz")):
         raise FondueError(f"--log {log_file}: name the log *.mcap (or *.npz for raw arrays)", exit_code=2)
     task = load_task(task_file)
     info = {"backend": backend, "controller": controller, "model_error": model_error}
+    if backend == "franka" and task.cameras:
+        echo(f"warning: the task's cameras ({', '.join(task.cameras)}) are rendered by the simulator: "
+             "a run on the robots takes no images")
     if backend == "franka":
         from .robots import parse_robots, run_on_robots  # lazy: the franka backend, ~25 ms, for --robot only
 
@@ -45,8 +52,12 @@ def run_file(task_file: str, *, backend: str = "sim", controller: str | None = N
                              log=echo)
     else:
         sink = open_sink(log_file, task, info)
+        frame_sink: Callable[[Frame], None] | None = None
+        labels_sink: Callable[[Labels], None] | None = None
+        # >>> camlog: connect the log here: frame_sink, labels_sink = writer.write_frame, writer.set_labels
         done = run_in_sim(task, controller, gui=gui, model_error=model_error, seed=seed, sink=sink,
-                          log_file=log_file)
+                          log_file=log_file, cameras=cameras, frame_sink=frame_sink, labels_sink=labels_sink,
+                          warn=echo)
     finish(done, sink, log_file=log_file, plot_file=plot_file, report_file=report_file, echo=echo)
 
 
@@ -59,13 +70,30 @@ def open_sink(log_file: str | None, task: tm.Task, info: dict) -> McapSink | Non
 
 def run_in_sim(task: tm.Task, controller: str | None = None, *, gui: bool = False,
                model_error: float = 0.0, seed: int = 0, sink: McapSink | None = None,
-               log_file: str | None = None) -> FinishedRun:
-    """The task on simulated Pandas (the task's objects in the world); the result and report."""
+               log_file: str | None = None, cameras: bool = True,
+               frame_sink: Callable[[Frame], None] | None = None,
+               labels_sink: Callable[[Labels], None] | None = None,
+               warn: Callable[[str], None] = print) -> FinishedRun:
+    """The task on simulated Pandas (the task's objects in the world); the result and report.
+
+    The task's cameras are rendered at their rates (``cameras``; else none) by another
+    process, every frame handed to ``frame_sink`` (the labels of their segmentation to
+    ``labels_sink`` first); the report's ``cameras`` counts them."""
     specs = [ArmSpec(name, arm.base_position, arm.base_orientation, robot=arm.robot) for name, arm in task.arms.items()]
+    rig = None
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
+        if task.cameras and cameras:
+            rig = sim.attach_cameras(task.cameras, frame_sink, warn=warn)
+            if labels_sink is not None:
+                labels_sink(rig.labels)
         result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)
-    return FinishedRun(result, build_report(result, log_file))
+        if rig is not None:
+            rig.close()  # the frames still in flight go to the sink now
+    report = build_report(result, log_file)
+    if rig is not None:
+        report["cameras"] = rig.figures()
+    return FinishedRun(result, report)
 
 
 def finish(done: FinishedRun, sink: McapSink | None, *, log_file: str | None = None,

@@ -74,8 +74,8 @@ cameras:                                      # rendered in the simulator (docs/
     rate_hz: 2
   left_wrist:                                 # on the side of each hand, looking past the fingers
     mount: {arm: left, link: panda_hand}
-    position: [0.065, 0.0, 0.03]
-    orientation: {rpy_deg: [0, -18, 0]}       # tilted towards the fingers' axis
+    position: [-0.065, 0.0, 0.03]             # the side facing away from the arm's base when at home
+    orientation: {rpy_deg: [0, 18, 0]}        # tilted towards the fingers' axis
     width: 320
     height: 240
     fov_deg: 60
@@ -84,8 +84,8 @@ cameras:                                      # rendered in the simulator (docs/
     rate_hz: 2
   right_wrist:
     mount: {arm: right, link: panda_hand}
-    position: [0.065, 0.0, 0.03]
-    orientation: {rpy_deg: [0, -18, 0]}
+    position: [-0.065, 0.0, 0.03]
+    orientation: {rpy_deg: [0, 18, 0]}
     width: 320
     height: 240
     fov_deg: 60
