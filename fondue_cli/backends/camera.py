@@ -28,8 +28,8 @@ def view_matrix(p: np.ndarray, q: np.ndarray) -> list[float]:
 
 #: Where each renderer samples pixel (column u, row v from the top) in OpenGL's window
 #: coordinates, as (x_w − u, (H − v) − y_w) offsets: PyBullet's CPU renderer rasterises at the
-#: pixel's corner (x_w = u, y_w = H − 1 − v; measured in tests/test_camera.py), OpenGL at its
-#: centre (u + ½, H − v − ½).
+#: pixel's corner (x_w = u, y_w = H − 1 − v), OpenGL (the EGL plugin, Mesa llvmpipe) at its
+#: centre (u + ½, H − v − ½); both measured in tests/test_camera.py.
 PIXEL_SAMPLE = {TINY: (0.0, 1.0), OPENGL: (0.5, 0.5)}
 
 

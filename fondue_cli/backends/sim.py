@@ -306,6 +306,8 @@ class SimBackend:
     def coast(self, steps: int) -> None:
         """Let ``steps`` control periods pass without integrating the dynamics (the arms stay
         where :meth:`place` put them)."""
+        if self.cameras is not None:  # the state the last placement left, at its time
+            self.cameras.tick(self.time)
         self._steps += int(steps)
         self._t = self._steps * self.dt
 
