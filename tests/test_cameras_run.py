@@ -128,6 +128,7 @@ def test_a_dead_renderer_is_a_warning_and_the_run_goes_on(sim):
     for _ in range(100):
         sim.step()
     os.kill(pid, signal.SIGKILL)
+    rig._proc.wait(30)  # gone (a process on idle CPU time may take a moment to be scheduled to die)
     for _ in range(400):
         sim.step()  # no exception
     assert rig.stopped is not None and len(said) == 1 and "the run goes on" in said[0]
@@ -157,15 +158,16 @@ def test_a_recipe_world_feeds_the_cameras_in_gripper_actions_and_after_a_wait():
     cams = {n: dataclasses.replace(c, rate_hz=10.0, intrinsics=SMALL) for n, c in scene.cameras.items()}
     frames = []
     with RecipeWorld(scene, {"persons": 2.0}) as world:
-        world.attach_cameras(cams, frames.append)
+        rig = world.attach_cameras(cams, frames.append)
         world.gripper(0, "open")  # 0.4 s of the fingers moving, not step()
         world.fast_forward(10.0)
         world.step()
-        world.cameras.close()
-    for name in cams:
+        rig.close()
+    for i, name in enumerate(cams):
         ts = [f.t for f in frames if f.camera == name]
-        assert 2 <= len(ts) <= 5  # at most 0, 0.1, 0.2, 0.3 s of the gripper's 0.4 s, and one after
-        assert ts[-1] == pytest.approx(10.4, abs=2e-3)  # one frame after the jump, at the wait's end
+        # due at 0, 0.1, 0.2, 0.3 s of the gripper's 0.4 s, and once after the 10 s jump (not 100 times)
+        assert rig.frames[i] + rig.dropped[i] == 5 and len(ts) == rig.frames[i] >= 1
+        assert all(min(abs(t - d) for d in (0.0, 0.1, 0.2, 0.3, 10.4)) < 1e-6 for t in ts), ts
 
 
 def test_fondue_run_renders_the_tasks_cameras_and_no_cameras_switches_them_off(run_cli, tmp_path):

@@ -24,6 +24,9 @@ The loop's side (:class:`CameraRig`) never waits:
 
 :meth:`CameraRig.capture` is the synchronous one-off: "render this camera now, wait for it".
 
+The renderer process runs on what the CPUs have left (Linux's ``SCHED_IDLE``): on a busy
+machine it renders less (more frames dropped), never at the loop's expense.
+
 The renderer: PyBullet's CPU renderer (TinyRenderer) or its OpenGL one through the EGL plugin
 (``eglRenderer``, found with pkgutil; a display is never needed). Once the plugin is loaded in
 a client every image goes through it, so one renderer serves all the cameras of a run:
@@ -296,11 +299,24 @@ def choose(copy: WorldCopy, slots: list[shared_memory.SharedMemory]) -> tuple[_R
     return best, timing
 
 
+def idle() -> None:
+    """This process runs on what the CPUs have left: Linux's SCHED_IDLE (else the lowest
+    priority), so that rendering never takes a core from the control loop."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+        except OSError:
+            pass
+
+
 def main() -> None:
     """The renderer process (``python -c ... main() FD``): its end of the socket is ``FD``."""
     null = os.open(os.devnull, os.O_WRONLY)
     os.dup2(null, 1)  # PyBullet's and the EGL plugin's C output: never on the run's stdout
     os.dup2(null, 2)
+    idle()
     conn = Connection(int(sys.argv[1]))
     slots: list[shared_memory.SharedMemory] = []
     try:
