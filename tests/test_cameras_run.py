@@ -190,3 +190,34 @@ cameras:
     res = run_cli("run", str(task), "--report", str(report), "--no-cameras")
     assert res.code == 0, res.err
     assert "cameras" not in json.loads(report.read_text()) and "cameras:" not in res.out
+
+
+def test_run_in_sim_hands_the_labels_once_then_every_frame_to_its_sinks(tmp_path):
+    """The one place a run's frames leave it (run_in_sim's frame_sink / labels_sink, which the
+    log connects to): the labels first and once, then the frames the report counts, each
+    segmentation value one of the labels."""
+    from fondue_cli.run.session import run_in_sim
+    from fondue_cli.task.load import load_task
+
+    path = tmp_path / "reach.yaml"
+    path.write_text("""fondue: 1
+duration: 0.6
+arms:
+  right: {start: home, goal: {position: [0.35, 0.05, 0.45]}}
+objects:
+  box: {position: [0.45, -0.2, 0.04], shape: {box: {size: [0.08, 0.08, 0.08]}}}
+cameras:
+  top: {mount: world, position: [0.4, 0.0, 1.4], look_at: [0.4, 0.0, 0.0], width: 40, height: 30, fov_deg: 60,
+        rate_hz: 5}
+""")
+    got: list = []
+    done = run_in_sim(load_task(str(path)), frame_sink=lambda f: got.append(("frame", f)),
+                      labels_sink=lambda labels: got.append(("labels", labels)))
+    kinds = [k for k, _ in got]
+    assert kinds[0] == "labels" and kinds.count("labels") == 1
+    frames = [f for k, f in got if k == "frame"]
+    assert len(frames) == done.report["cameras"]["cameras"]["top"]["frames"] >= 1
+    names = got[0][1].names
+    assert {"table", "box", "right/panda_hand"} <= set(names)
+    seen = set(np.unique(np.concatenate([f.segmentation.ravel() for f in frames])).tolist())
+    assert seen <= set(range(len(names))) and names.index("box") in seen

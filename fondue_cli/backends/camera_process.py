@@ -3,9 +3,10 @@
 Why a process: PyBullet's ``getCameraImage`` holds the GIL while it renders (measured: a
 thread spinning beside it stood still for 140 of the 161 ms of five 320×240 frames), so a
 rendering thread would stop the 1 kHz loop for tens of milliseconds per frame. The renderer is
-a ``spawn``-ed process with its own PyBullet ``DIRECT`` client holding the same bodies
-(:func:`world_copy`: the arms from the URDF at their bases, the table and every object with its
-shapes and parts, each in its own colour), fed with **snapshots** of the state — the time, each
+a child process (``python -c``, its end of a socket pair inherited as a ``multiprocessing``
+Connection) with its own PyBullet ``DIRECT`` client holding the same bodies (:func:`world_copy`:
+the arms from the URDF at their bases, the table and every object with its shapes and parts,
+each in its own colour), fed with **snapshots** of the state — the time, each
 arm's nine joint positions, each body's pose — and rendering the cameras due in them.
 
 The loop's side (:class:`CameraRig`) never waits:
@@ -17,7 +18,11 @@ The loop's side (:class:`CameraRig`) never waits:
   camera due while its previous frame is not back is **dropped** (counted per camera, in
   :meth:`CameraRig.figures` and the run report), so nothing queues up without bound;
 * every 10 ms of simulated time it polls for finished frames (no wait), copies the images out
-  of their slot and hands each :class:`~fondue_cli.geometry.pinhole.Frame` to ``sink(frame)``;
+  of their slot and hands each :class:`~fondue_cli.geometry.pinhole.Frame` to ``sink(frame)``
+  — the one place frames leave the rig (:data:`FrameSink`); ``labels_sink(labels)``
+  (:data:`LabelsSink`) gets the segmentation's labels once, just before the first frame. Both
+  are called on the loop's thread, inside the simulator's step: the sink must only hand the
+  frame on (a queue, a writer in another process), never encode it there;
 * when the renderer dies or stops answering, the rig warns once and the run goes on without
   cameras; :meth:`CameraRig.close` ends the process (terminated, then killed, if it does not
   stop on its own) and frees the shared memory, also after an error.
@@ -72,8 +77,14 @@ START_TIMEOUT = 120.0
 #: s of wall time: a one-off :meth:`CameraRig.capture`, and the frames in flight at the end
 CAPTURE_TIMEOUT = 30.0
 DRAIN_TIMEOUT = 10.0
+#: ``normal`` in the environment: the renderer keeps the ordinary priority (benchmarks only)
+PRIORITY_ENV = "FONDUE_RENDERER_PRIORITY"
 POLL_EVERY = 0.01  # s of simulated time between two looks for finished frames
 JOINTS = list(range(7)) + [10, 11]  # the arm's seven joints and its two fingers (sim.py)
+#: ``sink(frame)``: every finished frame (its arrays are the sink's own copies)
+FrameSink = Callable[[Frame], None]
+#: ``labels_sink(labels)``: the segmentation's labels, once, before the first frame
+LabelsSink = Callable[[Labels], None]
 #: the objects' colours, in the scene's order (RGBA): distinct under the CPU renderer's light
 PALETTE = ((0.85, 0.25, 0.2), (0.2, 0.55, 0.85), (0.95, 0.75, 0.15), (0.3, 0.7, 0.3), (0.6, 0.35, 0.75),
            (0.95, 0.5, 0.1), (0.1, 0.7, 0.7), (0.85, 0.4, 0.6), (0.55, 0.45, 0.3), (0.5, 0.8, 0.2))
@@ -302,6 +313,8 @@ def choose(copy: WorldCopy, slots: list[shared_memory.SharedMemory]) -> tuple[_R
 def idle() -> None:
     """This process runs on what the CPUs have left: Linux's SCHED_IDLE (else the lowest
     priority), so that rendering never takes a core from the control loop."""
+    if os.environ.get(PRIORITY_ENV) == "normal":  # benchmarks/camera.py: the renderer's full cost
+        return
     try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
@@ -365,17 +378,22 @@ class CameraRig:
         sim: the simulator whose state the snapshots read (``cid``, ``arms``, ``table``,
             ``objects``, ``time``).
         copy: the world and the cameras (:func:`world_copy`).
-        sink: ``sink(frame)`` for every finished frame (None: kept nowhere).
+        sink: ``sink(frame)`` for every finished frame (None: kept nowhere), on the loop's
+            thread (module docstring).
+        labels_sink: ``labels_sink(labels)`` once, just before the first frame goes to ``sink``.
         periodic: take frames at the cameras' rates (False: only :meth:`capture`, and the
             renderer starts with the first one).
         warn: ``warn(message)`` for what goes wrong (the renderer's death), once each.
     """
 
-    def __init__(self, sim: Any, copy: WorldCopy, sink: Callable[[Frame], None] | None = None, *,
-                 periodic: bool = True, warn: Callable[[str], None] | None = None) -> None:
+    def __init__(self, sim: Any, copy: WorldCopy, sink: FrameSink | None = None, *,
+                 labels_sink: LabelsSink | None = None, periodic: bool = True,
+                 warn: Callable[[str], None] | None = None) -> None:
         self._sim = sim
         self.copy = copy
         self.sink = sink
+        self.labels_sink = labels_sink
+        self._labelled = False
         self.warn = warn or (lambda message: None)
         self.names = [c.name for c in copy.cameras]
         self.labels = labels(copy)
@@ -550,6 +568,10 @@ class CameraRig:
                 self.frames[i] += 1
                 self.render_s[i] += seconds
                 if self.sink is not None:
+                    if not self._labelled:
+                        self._labelled = True
+                        if self.labels_sink is not None:
+                            self.labels_sink(self.labels)
                     self.sink(last)
         except (EOFError, OSError) as err:
             self._died("it stopped" + (f" ({err})" if str(err) else ""))

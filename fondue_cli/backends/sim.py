@@ -46,7 +46,7 @@ from fondue_cli.robot.model_error import JointDisturbance
 from fondue_cli.task.cameras import CameraSpec
 
 from .base import TORQUE, VELOCITY, Command, Contact, Discretization, RobotState
-from .camera_process import AUTO, CameraRig, world_copy
+from .camera_process import AUTO, CameraRig, FrameSink, LabelsSink, world_copy
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [10, 11]
@@ -352,19 +352,21 @@ class SimBackend:
 
     # ------------------------------------------------------------------ extras of the simulator
 
-    def attach_cameras(self, cameras: Mapping[str, CameraSpec], sink: Callable[[Frame], None] | None = None, *,
-                       periodic: bool = True, renderer: str = AUTO,
+    def attach_cameras(self, cameras: Mapping[str, CameraSpec], sink: FrameSink | None = None, *,
+                       labels_sink: LabelsSink | None = None, periodic: bool = True, renderer: str = AUTO,
                        warn: Callable[[str], None] | None = None) -> CameraRig:
         """Render ``cameras`` (a scene's or a task's) in another process and hand every frame
         to ``sink(frame)``: at their rates (``periodic``), else only when :meth:`capture`
-        asks (the renderer then starts with the first). A renderer that cannot start or
-        dies is a warning (``warn``): the run goes on without images."""
+        asks (the renderer then starts with the first); ``labels_sink(labels)`` (the
+        segmentation's :class:`~fondue_cli.geometry.pinhole.Labels`) once, just before the
+        first frame. Both are called on the loop's thread: they must only hand on. A renderer
+        that cannot start or dies is a warning (``warn``): the run goes on without images."""
         for spec in cameras.values():
             if spec.arm is not None and spec.arm not in self.arm_names:
                 raise FondueError(f"camera '{spec.name}' is mounted on arm '{spec.arm}', which this "
                                   f"simulation has not (its arms: {', '.join(self.arm_names)})", exit_code=2)
-        rig = CameraRig(self, world_copy(self, list(cameras.values()), renderer), sink, periodic=periodic,
-                        warn=warn)
+        rig = CameraRig(self, world_copy(self, list(cameras.values()), renderer), sink, labels_sink=labels_sink,
+                        periodic=periodic, warn=warn)
         self.cameras = rig
         if periodic and cameras:
             try:

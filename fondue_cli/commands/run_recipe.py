@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from fondue_cli.errors import FondueError
 from fondue_cli.output.atomic import write_text
+
+if TYPE_CHECKING:
+    from fondue_cli.geometry.pinhole import Frame, Labels
 
 
 def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: float, seed: int,
@@ -49,10 +54,11 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
                                                           "model_error": model_error, "recipe": recipe.name})
         rig = None
         if recipe.scene.cameras:
-            frame_sink = None
-            # >>> camlog: connect the log here: frame_sink = log.writer.write_frame,
-            #     and log.writer.set_labels(rig.labels) after attach_cameras
-            rig = world.attach_cameras(recipe.scene.cameras, frame_sink, periodic=cameras, warn=click.echo)
+            frame_sink: Callable[[Frame], None] | None = None
+            labels_sink: Callable[[Labels], None] | None = None
+            # >>> camlog: connect the log here: frame_sink, labels_sink = writer.write_frame, writer.set_labels
+            rig = world.attach_cameras(recipe.scene.cameras, frame_sink, labels_sink=labels_sink, periodic=cameras,
+                                       warn=click.echo)
         with RecipeProgress() as progress:
             runner = RecipeRunner(recipe, world, controller, model_error, seed, progress=progress, log=log)
             result = runner.run(from_step)

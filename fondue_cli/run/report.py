@@ -128,7 +128,7 @@ def camera_lines(cameras: dict[str, Any] | None) -> list[str]:
     """The report's ``cameras`` for people: frames and drops per camera, the renderer."""
     if not cameras:
         return []
-    each = ", ".join(f"{name} {c['frames']}" + (f" ({c['dropped']} dropped: the renderer was behind)"
+    each = ", ".join(f"{name} {c['frames']}" + (f" ({c['dropped']} dropped: the renderer, on spare CPU, was behind)"
                                                  if c["dropped"] else "")
                      for name, c in cameras["cameras"].items())
     line = f"  cameras: {each} frames"

@@ -78,15 +78,15 @@ def run_in_sim(task: tm.Task, controller: str | None = None, *, gui: bool = Fals
 
     The task's cameras are rendered at their rates (``cameras``; else none) by another
     process, every frame handed to ``frame_sink`` (the labels of their segmentation to
-    ``labels_sink`` first); the report's ``cameras`` counts them."""
+    ``labels_sink``, once, just before the first frame; both on the loop's thread, see
+    :meth:`~fondue_cli.backends.sim.SimBackend.attach_cameras`); the report's ``cameras``
+    counts them."""
     specs = [ArmSpec(name, arm.base_position, arm.base_orientation, robot=arm.robot) for name, arm in task.arms.items()]
     rig = None
     with SimBackend(specs, dt=task.dt, objects=task.objects.values(), gui=gui,
                     model_error=model_error, seed=seed) as sim:
         if task.cameras and cameras:
-            rig = sim.attach_cameras(task.cameras, frame_sink, warn=warn)
-            if labels_sink is not None:
-                labels_sink(rig.labels)
+            rig = sim.attach_cameras(task.cameras, frame_sink, labels_sink=labels_sink, warn=warn)
         result = run_task(task, sim, controller, model_error=model_error, seed=seed, sink=sink)
         if rig is not None:
             rig.close()  # the frames still in flight go to the sink now
