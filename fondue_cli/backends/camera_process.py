@@ -35,8 +35,8 @@ machine it renders less (more frames dropped), never at the loop's expense.
 The renderer: PyBullet's CPU renderer (TinyRenderer) or its OpenGL one through the EGL plugin
 (``eglRenderer``, found with pkgutil; a display is never needed). Once the plugin is loaded in
 a client every image goes through it, so one renderer serves all the cameras of a run:
-``renderer="auto"`` times both on the run's cameras when the process starts (two frames each,
-after a warm-up) and keeps the faster; ``"tiny"`` or ``"opengl"`` forces one.
+``renderer="auto"`` times both on the run's cameras when the process starts (the CPU time of
+two frames each, after a warm-up) and keeps the cheaper; ``"tiny"`` or ``"opengl"`` forces one.
 
 Segmentation labels are stable (:class:`~fondue_cli.geometry.pinhole.Labels`, :func:`labels`):
 ``table``, each object by name, each arm link as ``ARM/LINK``.
@@ -239,14 +239,17 @@ class _Renderer:
             self.bodies.append(body)
 
     def time_frames(self) -> float:
-        """ms to render one frame of every camera (the mean of two, after a warm-up)."""
+        """ms of CPU time (this process's, all its threads) to render one frame of every camera
+        (the mean of two, after a warm-up). CPU time, not wall time: the renderer runs on the
+        CPU the machine has left, so what a frame costs is what counts, and being preempted
+        while timing (a busy machine) does not skew the choice."""
         total = 0.0
         for spec in self.copy.cameras:
             self.render(spec, 0.0)  # warm-up: meshes and buffers
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             for _ in range(2):
                 self.render(spec, 0.0)
-            total += (time.perf_counter() - t0) / 2
+            total += (time.process_time() - t0) / 2
         return 1e3 * total
 
     def close(self) -> None:
