@@ -47,12 +47,12 @@ Read: with the renderer in the idle class (the default) the run keeps its speed 
 noise) and the control cycle's p99 is unchanged (422 µs against 614 µs without, both within
 the runs' spread), but when the spare core is taken by others the renderer gets few frames
 (3 of 30). At normal priority it renders every frame and costs the loop a quarter of its speed
-(ratio 0.72, still >= 0.5) and a p99 of ~4.4 ms: what the idle class avoids. An earlier
---quick run of the same at a quieter moment (10:55 UTC, load average 0.96, before the
-other-CPU row existed): ratio 0.96, p99 412 µs against 460 µs without, 30 of 30 frames at
-idle priority (12.9 per camera per wall second). The renderers are close at 320×240 (the CPU
-one ahead on the scene camera, EGL's llvmpipe on the wrists, depending on the moment); at
-640×480 EGL takes half the CPU's time.
+(ratio 0.72, still >= 0.5) and a p99 of ~4.4 ms: what the idle class avoids. A second run
+(11:08 UTC) caught quiet moments — the quiet runs alone (others < 0.25 cores: 3 without, 3 with,
+1 normal): ratio 1.33 with, 1.38 normal; p99 695 / 586 / 576 µs; 30 of 30 and 29 of 30 frames
+(all runs: ratio 0.94 with, 0.90 normal; p99 695 / 711 / 4317 µs; 23 of 30 frames with).
+The renderers are close at 320×240 (the CPU one ahead on the scene camera, EGL's llvmpipe on
+the wrists, depending on the moment); at 640×480 EGL takes half the CPU one's time.
 """
 
 from __future__ import annotations
