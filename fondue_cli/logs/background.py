@@ -1,10 +1,14 @@
 """The log writer in its own process, so that logging costs the control loop almost nothing.
 
 :class:`BackgroundLogWriter` has the methods of :class:`~fondue_cli.logs.writer.RunLogWriter`;
-each call is put on an in-memory queue (O(1), no pickling in the caller's thread) and a
-feeder thread sends it, pickled, through a pipe to a writer process
+each call is put on an in-memory queue (O(1), no pickling in the caller's thread; a camera
+frame is copied first, :func:`fondue_cli.logs.frames.owned`) and a feeder thread sends it,
+pickled, through a pipe to a writer process
 (``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd
-compression thus happen on another core and never hold the control loop's GIL.
+compression thus happen on another core and never hold the control loop's GIL. Arrays go
+through the pipe out of band (pickle protocol 5: the pickle holds only their shape and type,
+their bytes are written after it as they are), so that sending an image holds the GIL for
+microseconds, not for a copy of its bytes.
 
 * The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
 * If the run's process dies without closing the log (SIGKILL, a crash), the writer
@@ -29,6 +33,8 @@ import threading
 from pathlib import Path
 
 from fondue_cli.errors import FondueError
+from fondue_cli.geometry.pinhole import Frame, Intrinsics, Labels
+from fondue_cli.logs.frames import owned, same_intrinsics
 from fondue_cli.logs.meta import command_line
 
 _STOP = None
@@ -50,6 +56,9 @@ class BackgroundLogWriter:
         assert self._proc.stdin is not None and self._proc.stdout is not None  # both piped
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
+        # the cameras' intrinsics (those of each one's first frame), checked here: a mistake
+        # raises in the caller, not in the writer process, where it would end the log
+        self._intrinsics: dict[str, Intrinsics] = {}
         #: samples whose write_samples call is wholly in the pipe: the writer process receives
         #: them even if this process dies now (a pipe's buffer outlives its writer)
         self.sent_samples = 0
@@ -111,6 +120,15 @@ class BackgroundLogWriter:
     def write_temperatures(self, sensor: str, t, celsius, variance=None) -> None:
         self._call("write_temperatures", sensor, t, celsius, variance)
 
+    def write_frame(self, frame: Frame) -> None:
+        """A camera's frame: checked and copied here, encoded in the writer process."""
+        f = owned(frame)
+        same_intrinsics(self._intrinsics, f.camera, f.intrinsics)
+        self._call("write_frame", f)
+
+    def set_labels(self, labels: Labels) -> None:
+        self._call("set_labels", Labels(list(labels.names)))
+
     def event(self, t: float, kind: str, message: str = "", *, level: str = "info", step: str | None = None) -> None:
         self._call("event", t, kind, message, level=level, step=step)
 
@@ -159,20 +177,46 @@ class BackgroundLogWriter:
 
 
 def _send(stream, item) -> None:
-    data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(struct.pack("<Q", len(data)) + data)
+    """One call: ``<Q pickle length> <I buffers> <Q length>*buffers``, the pickle, the buffers."""
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
+    views = [b.raw() for b in buffers]
+    head = struct.pack(f"<QI{len(views)}Q", len(data), len(views), *(v.nbytes for v in views))
+    _write_all(stream, head + data)
+    for v in views:
+        _write_all(stream, v)
+
+
+def _write_all(stream, data) -> None:
+    view = memoryview(data).cast("B")
+    while view.nbytes:
+        n = stream.write(view)
+        view = view[n:]
 
 
 def _recv(stream):
     """The next call, or None at the end of the pipe (a cut-off message counts as the end)."""
-    head = stream.read(8)
-    if len(head) < 8:
+    head = stream.read(12)
+    if len(head) < 12:
         return None
-    (n,) = struct.unpack("<Q", head)
+    n, count = struct.unpack("<QI", head)
+    sizes = stream.read(8 * count)
+    if len(sizes) < 8 * count:
+        return None
     data = stream.read(n)
     if len(data) < n:
         return None
-    return pickle.loads(data)
+    buffers = []
+    for size in struct.unpack(f"<{count}Q", sizes):
+        buf = bytearray(size)
+        view, got = memoryview(buf), 0
+        while got < size:
+            k = stream.readinto(view[got:])
+            if not k:
+                return None
+            got += k
+        buffers.append(buf)
+    return pickle.loads(data, buffers=buffers)
 
 
 def _serve(inp, out) -> int:

@@ -10,6 +10,8 @@ Frames (all right-handed, metres, z up in the world):
 * ``{arm}/panda_hand_tcp`` — the measured tool frame (forward kinematics of the measured
   joint positions), a child of the arm's base.
 * ``{arm}/target`` — the plan's tool pose at the same instant, a child of the arm's base.
+* ``camera/{name}`` — a camera's optical frame (x right, y down, z forward), a child of
+  ``world`` on ``/tf`` at each image's time.
 
 Times: every message's MCAP ``log_time`` (and its header/timestamp field) is the run's start
 (wall clock, ns since the Unix epoch) plus the sample's time since the start.
@@ -58,6 +60,40 @@ def temperature_topic(sensor: str) -> str:
     return f"/sensors/{sensor}/temperature"
 
 
+def camera_topic(camera: str, image: str) -> str:
+    """A camera's images of one kind (``rgb``, ``depth``, ``segmentation``) or its ``calibration``.
+
+    ``rgb``: foxglove.CompressedImage, PNG. ``depth``: sensor_msgs/msg/Image (ROS 2 CDR),
+    ``32FC1``, the optical z in metres, NaN where nothing was seen (REP 118) — ROS 2 rather than
+    foxglove.RawImage because Rerun's MCAP loader makes a DepthImage of a single-channel
+    sensor_msgs/Image and only an Image of any foxglove.RawImage. ``segmentation``:
+    foxglove.RawImage ``mono16``, the stable labels of ``fondue.segmentation``.
+    ``calibration``: foxglove.CameraCalibration (K, P, width, height; no distortion)."""
+    return f"/cameras/{camera}/{image}"
+
+
+def camera_frame(camera: str) -> str:
+    """A camera's optical frame: x right, y down, z forward; a child of ``world`` on /tf."""
+    return f"camera/{camera}"
+
+
+#: What Rerun's MCAP loader appends to an image's frame_id to name the image plane (the child
+#: frame of the Pinhole it makes of a CameraCalibration; images are drawn in that frame).
+IMAGE_PLANE_SUFFIX = "_image_plane"
+
+
+def image_plane_frame(camera: str) -> str:
+    """The frame Rerun draws a camera's images in (the Pinhole's child frame)."""
+    return camera_frame(camera) + IMAGE_PLANE_SUFFIX
+
+
+#: The kinds of image a camera channel holds, in the order they are listed.
+CAMERA_IMAGES = ("rgb", "depth", "segmentation")
+CALIBRATION = "calibration"
+DEPTH_ENCODING = "32FC1"  # sensor_msgs/msg/Image encoding of /cameras/NAME/depth: float32 metres
+SEGMENTATION_ENCODING = "mono16"  # foxglove.RawImage encoding of /cameras/NAME/segmentation
+
+
 def base_frame(arm: str) -> str:
     return f"{arm}/panda_link0"
 
@@ -82,6 +118,7 @@ META_TASK = "fondue.task"  # at the start: the task (or recipe) file: path and t
 META_PLAN = "fondue.plan"  # at the start: the plan summary as `fondue plan` prints it
 META_SUMMARY = "fondue.summary"  # at a clean close: duration, steps, error figures, errors
 META_REPORT = "fondue.report"  # at a clean close, when the run gives one: the run report JSON
+META_SEGMENTATION = "fondue.segmentation"  # the segmentation's labels: "0": "nothing", "1": ..., the last holds
 
 #: Attachment holding the plan file (JSON, knot resolution).
 PLAN_ATTACHMENT = "plan.json"
@@ -112,4 +149,14 @@ TEMPERATURE = "sensor_msgs/msg/Temperature"
 TEMPERATURE_DEF = """std_msgs/Header header
 float64 temperature
 float64 variance
+""" + _HEADER
+
+IMAGE = "sensor_msgs/msg/Image"
+IMAGE_DEF = """std_msgs/Header header
+uint32 height
+uint32 width
+string encoding
+uint8 is_bigendian
+uint32 step
+uint8[] data
 """ + _HEADER

@@ -57,6 +57,7 @@ class McapSink:
         self._plan = None
         self._step: str | None = None
         self._closed_path: Path | None = None
+        self._before_open: list[tuple[str, tuple]] = []  # camera calls before the log opened
 
     # ------------------------------------------------------------------ the Sink protocol
 
@@ -116,6 +117,32 @@ class McapSink:
         else:
             w.event(t, kind, msg, step=event.arm)
 
+    # The cameras: what comes before the log is open (before begin() gives the plan, e.g. the
+    # labels set when the cameras are attached) waits here and goes to the writer when it opens,
+    # so that the log still gets the planned paths.
+
+    def write_frame(self, frame) -> None:
+        """A camera's frame (:class:`fondue_cli.geometry.pinhole.Frame`): ``write_frame`` of
+        the writer (checked and copied on this thread, encoded in the writer's process)."""
+        if self._writer is None:
+            from fondue_cli.logs.frames import owned  # numpy only
+
+            frame = owned(frame)  # the caller may reuse its arrays
+        self._camera_call("write_frame", frame)
+
+    def set_labels(self, labels) -> None:
+        """The segmentation's names (:class:`fondue_cli.geometry.pinhole.Labels`), before the
+        first frame that uses them."""
+        from fondue_cli.geometry.pinhole import Labels
+
+        self._camera_call("set_labels", Labels(list(labels.names)))
+
+    def _camera_call(self, name: str, *args) -> None:
+        if self._writer is None:
+            self._before_open.append((name, args))
+        else:
+            getattr(self._writer, name)(*args)
+
     def close(self, record) -> None:
         if self._writer is None:
             self._open(record.meta)
@@ -148,6 +175,9 @@ class McapSink:
         else:
             from fondue_cli.logs.writer import RunLogWriter as Writer
         self._writer = Writer(self.path, task, self._plan, info=info, **self.writer_kwargs)
+        for name, args in self._before_open:
+            getattr(self._writer, name)(*args)
+        self._before_open.clear()
         return self._writer
 
 

@@ -20,6 +20,8 @@ import json
 import math
 import os
 import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import foxglove
@@ -51,9 +53,12 @@ from foxglove.messages import (
 
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry import quaternion as quat
+from fondue_cli.geometry.pinhole import Frame, Intrinsics, Labels
 from fondue_cli.logs import channels as ch
 from fondue_cli.logs import meta
+from fondue_cli.logs.camera_log import CameraChannels
 from fondue_cli.logs.cdr import CdrTemplate, joint_state_template, temperature_template
+from fondue_cli.logs.frames import owned, same_intrinsics
 from fondue_cli.logs.samples import SampleChunk
 from fondue_cli.logs.stats import ArmStats, RunStats
 from fondue_cli.output.planfile import plan_dict
@@ -63,6 +68,7 @@ from fondue_cli.robot.model import PandaModel
 
 CHUNK_SIZE = 1 << 20  # bytes, uncompressed
 FLUSH_INTERVAL = 1.0  # s of wall time
+MAX_PENDING_FRAMES = 8  # camera frames waiting for the encoder thread before write_frame waits
 PLAN_PATH_POINTS = 1000  # at most this many poses per planned path message
 
 _LEVELS = ("debug", "info", "warning", "error", "fatal")
@@ -83,6 +89,8 @@ class RunLogWriter:
         w.step_started(t, name)                  # per recipe step (a motion task: one step)
         w.write_samples(chunk)                   # every N samples, SampleChunk
         w.write_temperatures(sensor, t, celsius) # whenever readings arrive
+        w.set_labels(labels)                     # the segmentation's names (pinhole.Labels)
+        w.write_frame(frame)                     # a camera's images (pinhole.Frame)
         w.event(t, kind, message, level=...)     # anything worth a log line
         w.step_finished(t, name, ok, reason)
         w.close(report=run_report_dict)          # -> the final path
@@ -91,7 +99,8 @@ class RunLogWriter:
     ``plan`` (a :class:`fondue_cli.planning.plan.Plan`) adds the planned paths, the plan
     summary and the plan file. ``start_ns`` is the run's start on the wall clock (ns since
     the Unix epoch), now by default. Not thread-safe: one thread feeds it (see
-    :mod:`fondue_cli.logs.background` for a writer in its own process).
+    :mod:`fondue_cli.logs.background` for a writer in its own process). Camera frames are
+    encoded and written by a worker thread of the writer (:meth:`write_frame`).
     """
 
     def __init__(self, path: str | os.PathLike, task, plan=None, *, info: dict | None = None,
@@ -164,6 +173,11 @@ class RunLogWriter:
             self._error[arm] = cdr(ch.error_topic(arm), self._error_tpl[arm], ch.JOINT_STATE_DEF,
                                    "position_error_m: m, orientation_error_rad: rad")
         self._temperature: dict[str, tuple] = {}
+        self._cameras: dict[str, CameraChannels] = {}
+        self._images: ThreadPoolExecutor | None = None  # the frames' encoder, started by the first frame
+        self._pending: deque[Future] = deque()  # the frames given to the encoder, oldest first
+        self._failed: list[str] = []  # the frames it could not write (appended on its thread)
+        self._labels: list[str] | None = None
 
     def _write_inputs(self, task, plan, info: dict, command_line: str | None) -> None:
         run = {
@@ -359,6 +373,57 @@ class RunLogWriter:
         self.stats.add_temperature(sensor, celsius)
         self._maybe_flush()
 
+    # ------------------------------------------------------------------ cameras
+
+    def _camera(self, name: str, k: Intrinsics) -> CameraChannels:
+        cam = self._cameras.get(name)
+        if cam is None:
+            cam = self._cameras[name] = CameraChannels(self._ctx, name, k, self._tf)
+        same_intrinsics({name: cam.k}, name, k)
+        return cam
+
+    def write_frame(self, frame: Frame) -> None:
+        """Log a camera's images at ``frame.t`` (s since the start) with its calibration and its
+        optical frame in /tf (:mod:`fondue_cli.logs.camera_log`).
+
+        On the caller's thread: checks (ValueError: shape, dtype, name, intrinsics other than
+        the camera's) and one copy of the images (:func:`~fondue_cli.logs.frames.owned`); the
+        PNG and CDR encoding and the writing happen on the writer's worker thread, in order.
+        At most :data:`MAX_PENDING_FRAMES` frames wait for it: one more waits here for the
+        oldest. A frame that fails there is not written and counted: one ``error`` event at
+        :meth:`close`. :meth:`flush` and :meth:`close` wait for the frames given before.
+        """
+        f = owned(frame)
+        cam = self._camera(f.camera, f.intrinsics)
+        if self._images is None:
+            self._images = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fondue-log-images")
+        while len(self._pending) >= MAX_PENDING_FRAMES:
+            self._pending.popleft().result()
+        self._pending.append(self._images.submit(self._encode, cam, f, self._ns(f.t)))
+        self._t_last = max(self._t_last, f.t)
+
+    def _encode(self, cam: CameraChannels, frame: Frame, ns: int) -> None:
+        """On the worker thread: one frame's messages; a failure is kept for :meth:`close`."""
+        try:
+            cam.write(frame, ns)
+        except Exception as err:  # any: a frame lost must not end the run's log
+            self._failed.append(f"camera {cam.name} at t = {frame.t:.3f} s: {type(err).__name__}: {err}")
+
+    def _wait_frames(self) -> None:
+        """Until the frames given so far are written."""
+        while self._pending:
+            self._pending.popleft().result()
+
+    def set_labels(self, labels: Labels) -> None:
+        """The segmentation's names: metadata ``fondue.segmentation``, ``"label": "name"`` for
+        every label (0: nothing). Written when the table changed since the last call (labels
+        only grow during a run: the last record holds for every image)."""
+        names = list(labels.names)
+        if names == self._labels:
+            return
+        self._labels = names
+        self._mcap.write_metadata(ch.META_SEGMENTATION, meta.record({str(i): n for i, n in enumerate(names)}))
+
     # ------------------------------------------------------------------ events
 
     def event(self, t: float, kind: str, message: str = "", *, level: str = "info",
@@ -394,13 +459,16 @@ class RunLogWriter:
     # ------------------------------------------------------------------ end
 
     def flush(self) -> None:
-        """Close the open chunk and write it out (a crash after this loses nothing before)."""
+        """Close the open chunk and write it out (a crash after this loses nothing before),
+        after the frames given so far are written."""
+        self._wait_frames()
         self._mcap.flush()
         self._last_flush = time.monotonic()
 
     def _maybe_flush(self) -> None:
         if time.monotonic() - self._last_flush >= self.flush_interval:
-            self.flush()
+            self._mcap.flush()  # without waiting for frames being encoded
+            self._last_flush = time.monotonic()
 
     def summary(self, ended: str = "closed") -> dict:
         return self.stats.as_dict(ended)
@@ -412,6 +480,14 @@ class RunLogWriter:
         """
         if self._closed:
             return self.path if rename else self.partial
+        if self._images is not None:  # the frames given so far; those that failed: one error event
+            self._wait_frames()
+            self._images.shutdown(wait=True)
+            self._images = None
+            if self._failed:
+                n = len(self._failed)
+                self.event(self._t_last, "error", f"{n} camera frame{'s were' if n != 1 else ' was'} not written; "
+                           f"the first: {self._failed[0]}", level="error")
         self.event(self._t_last, "run_finished" if ended == "closed" else "run_aborted",
                    "log closed" if ended == "closed" else ended,
                    level="info" if ended == "closed" else "error")
