@@ -89,7 +89,8 @@ def repair(log_file: str, output: str) -> None:
               help="The address the viewer fondue starts listens on (the loopback: only this "
               "computer can send it data).")
 def view(log_file: str, rrd_file: str | None, bind: str) -> None:
-    """Open LOG in Rerun: 3-D scene with the arms, planned and measured paths; error/torque/temperature plots.
+    """Open LOG in Rerun: 3-D scene with the arms, planned and measured paths and the cameras;
+    each camera's images beside it; error/torque/temperature plots.
 
     Without a display (no DISPLAY or WAYLAND_DISPLAY), says so at once and how to look at the
     log anyway: --rrd writes a recording, which Rerun's web viewer can serve on the loopback.
@@ -120,9 +121,10 @@ def view(log_file: str, rrd_file: str | None, bind: str) -> None:
     r = build(log_file, rrd=rrd_file, viewer=viewer)
     note = " (truncated or damaged: showing what could be recovered)" if r["truncated"] else ""
     if rrd_file:
+        cams = ", ".join(f"{n} ({k} frames)" for n, k in r["cameras"].items())
         click.echo(f"wrote {rrd_file}{note}: arms {', '.join(r['arms']) or '-'}, "
-                   f"{r['planned_points']} planned and {r['measured_points']} measured path points; "
-                   f"open it with: rerun {rrd_file}")
+                   f"{r['planned_points']} planned and {r['measured_points']} measured path points"
+                   + (f", cameras {cams}" if cams else "") + f"; open it with: rerun {rrd_file}")
     else:
         click.echo(f"opened {log_file} in Rerun{note}")
 

@@ -17,6 +17,43 @@ class ChannelInfo:
     encoding: str
     messages: int
     rate_hz: float | None  # messages / duration of the log
+    metadata: dict[str, str] = field(default_factory=dict)  # the channel record's (camera, image, width, ...)
+
+
+@dataclass
+class CameraInfo:
+    """A camera of the log, from its channels' metadata: its images (rgb, depth,
+    segmentation, calibration) and their channels."""
+
+    name: str
+    width: int | None
+    height: int | None
+    images: dict[str, ChannelInfo] = field(default_factory=dict)
+
+    @property
+    def frames(self) -> int:
+        """Frames written: one calibration message per frame."""
+        c = self.images.get("calibration")
+        return c.messages if c is not None else max((i.messages for i in self.images.values()), default=0)
+
+
+def cameras(channels: list[ChannelInfo]) -> list[CameraInfo]:
+    """The cameras named by the channels' ``camera`` metadata, in the order they appear."""
+    out: dict[str, CameraInfo] = {}
+    for c in channels:
+        name, image = c.metadata.get("camera"), c.metadata.get("image")
+        if not name or not image:
+            continue
+        cam = out.setdefault(name, CameraInfo(name, _int(c.metadata.get("width")), _int(c.metadata.get("height"))))
+        cam.images[image] = c
+    return list(out.values())
+
+
+def _int(text: str | None) -> int | None:
+    try:
+        return int(text) if text is not None else None
+    except ValueError:
+        return None
 
 
 @dataclass
@@ -49,6 +86,11 @@ class LogInfo:
         return self.complete and not self.truncated and not self.damaged
 
     @property
+    def cameras(self) -> list[CameraInfo]:
+        """The cameras whose images the log holds (``/cameras/NAME/...``)."""
+        return cameras(self.channels)
+
+    @property
     def duration_s(self) -> float:
         if self.start_ns is None or self.end_ns is None:
             return 0.0
@@ -57,6 +99,10 @@ class LogInfo:
     def as_dict(self) -> dict:
         d = asdict(self)
         d["duration_s"] = self.duration_s
+        d["cameras"] = [{"name": c.name, "width": c.width, "height": c.height, "frames": c.frames,
+                         "images": {k: {"topic": i.topic, "schema": i.schema, "messages": i.messages,
+                                        "rate_hz": i.rate_hz} for k, i in c.images.items()}}
+                        for c in self.cameras]
         return d
 
 

@@ -45,7 +45,7 @@ OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_FOOTER = 0x
 OP_DATA_END = 0x0F
 DATA_END_RECORD = 1 + 8 + 4  # opcode, length, data_section_crc
 _WANTED = (OP_SCHEMA, OP_CHANNEL, OP_STATISTICS, OP_METADATA_INDEX, OP_ATTACHMENT_INDEX)
-_FONDUE_META = (ch.META_RUN, ch.META_PLAN, ch.META_SUMMARY, ch.META_REPORT, "fondue.repair")
+_FONDUE_META = (ch.META_RUN, ch.META_PLAN, ch.META_SUMMARY, ch.META_REPORT, ch.META_SEGMENTATION, "fondue.repair")
 
 
 def check_file(path: str | os.PathLike) -> Path:
@@ -279,7 +279,7 @@ def _from_summary(f, p: Path, size: int, profile: str) -> LogInfo | None:
         count = stats.channel_message_counts.get(cid, 0)
         schema = schemas.get(c.schema_id)
         channels.append(ChannelInfo(c.topic, schema.name if schema else "", c.message_encoding, count,
-                                    count / duration if duration > 0 else None))
+                                    count / duration if duration > 0 else None, dict(c.metadata)))
     metadata = {}
     for mi in meta_index:
         if mi.name in _FONDUE_META:

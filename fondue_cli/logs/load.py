@@ -7,7 +7,9 @@ it), and a channel whose messages do not decode is left out rather than ending t
 Temperature messages of one layout are
 decoded in one vectorised step (:class:`~fondue_cli.logs.cdr.CdrTemplate` built from the
 first message, which ``mcap_ros2`` decodes); Foxglove protobuf messages are decoded with
-the schema stored in the file (``mcap_protobuf``).
+the schema stored in the file (``mcap_protobuf``). A camera's images are decoded into arrays
+(PNG by Pillow, the depth's ROS 2 Image by ``mcap_ros2``); an image that does not decode is
+left out and named in ``damaged``, the others kept.
 """
 
 from __future__ import annotations
@@ -41,6 +43,25 @@ class ArmData:
 
 
 @dataclass
+class CameraData:
+    """One camera: a frame per calibration message. Times in s since the run's start; the
+    pose is the optical frame's (x right, y down, z forward) in ``world`` at the frame's time."""
+
+    width: int
+    height: int
+    K: np.ndarray  # (3, 3) px
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the frames' times
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # m, NaN: no /tf at t
+    orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # [w, x, y, z]
+    t_rgb: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rgb: np.ndarray | None = None  # (n, H, W, 3) uint8 (None: not decoded)
+    t_depth: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    depth: np.ndarray | None = None  # (n, H, W) float32 m, NaN: nothing
+    t_segmentation: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    segmentation: np.ndarray | None = None  # (n, H, W) uint16 labels (LogData.labels)
+
+
+@dataclass
 class LogData:
     path: str
     start_ns: int
@@ -51,6 +72,8 @@ class LogData:
     events: list[dict]
     truncated: bool  # truncated or damaged: some of it could not be read
     damaged: list = field(default_factory=list)  # what could not (recover.Damage)
+    cameras: dict[str, CameraData] = field(default_factory=dict)
+    labels: dict[int, str] = field(default_factory=dict)  # segmentation label -> what it shows
 
     def drawable(self) -> bool:
         """Whether anything can be drawn: a path, an error, a torque or a temperature."""
@@ -58,8 +81,9 @@ class LogData:
             len(a.t) or len(a.t_error) or len(a.t_pose) or len(a.t_target) or a.plan for a in self.arms.values())
 
 
-def load_log(path: str | Path, pose_every: int = 1) -> LogData:
-    """Every channel fondue writes, as arrays; measured/target poses every ``pose_every``-th."""
+def load_log(path: str | Path, pose_every: int = 1, images: tuple[str, ...] = ch.CAMERA_IMAGES) -> LogData:
+    """Every channel fondue writes, as arrays; measured/target poses every ``pose_every``-th;
+    the cameras' ``images`` of these kinds decoded (the others: their times only)."""
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap_protobuf.decoder import DecoderFactory
 
@@ -74,6 +98,7 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     data: dict[int, list[tuple[int, bytes]]] = {}
     counts: dict[int, int] = {}
     run: dict = {}
+    labels: dict[int, str] = {}
     first_ns = None
     pose_topics = set()
     for r in iter_records(p, rec, index=summary_index(p)):
@@ -96,6 +121,8 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
                 pose_topics.add(r.topic)
         elif isinstance(r, Metadata) and r.name == ch.META_RUN:
             run = decode_metadata(r.metadata)
+        elif isinstance(r, Metadata) and r.name == ch.META_SEGMENTATION:
+            labels = {int(k): str(v) for k, v in decode_metadata(r.metadata).items() if str(k).isdigit()}
     try:
         start_ns = int(run["start_ns"])
     except (KeyError, TypeError, ValueError):
@@ -110,8 +137,12 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
     def arm_of(topic: str) -> ArmData:
         return arms.setdefault(topic.split("/")[2], ArmData())
 
+    camera_items = {cid: items for cid, items in data.items() if chans[cid].topic.startswith("/cameras/")}
+    cameras = _cameras(chans, schemas, data, camera_items, start_ns, factory, images, rec)
     for cid, items in data.items():
         c = chans[cid]
+        if cid in camera_items:
+            continue
         try:
             timing_out: list = []
             _decode_channel(c, schemas.get(c.schema_id), items, start_ns, factory, arm_of, temps, objects,
@@ -126,13 +157,163 @@ def load_log(path: str | Path, pose_every: int = 1) -> LogData:
         a.t_pose, a.position = a.t_pose[order], a.position[order]
     events.sort(key=lambda e: e["t_s"])
     return LogData(str(p), start_ns, arms, temps, timing, objects, events,
-                   rec.stopped is not None or bool(rec.damaged), list(rec.damaged))
+                   rec.stopped is not None or bool(rec.damaged), list(rec.damaged), cameras, labels)
 
 
-def _undecodable(topic: str, err: Exception):
+def _undecodable(topic: str, err: Exception, count: int | None = None):
     from fondue_cli.logs.recover import Damage
 
-    return Damage("record", 0, 0, f"the messages of {topic} do not decode: {type(err).__name__}: {err}")
+    what = "the messages" if count is None else f"{count} message{'s' if count != 1 else ''}"
+    return Damage("record", 0, 0, f"{what} of {topic} do not decode: {type(err).__name__}: {err}")
+
+
+def _cameras(chans, schemas, data, camera_items, start_ns, factory, images, rec) -> dict[str, CameraData]:
+    """The cameras: their calibrations, poses on /tf at the frames' times and their images."""
+    out: dict[str, CameraData] = {}
+    by_camera: dict[str, dict[str, tuple]] = {}
+    for cid, items in camera_items.items():
+        c = chans[cid]
+        parts = c.topic.split("/")
+        if len(parts) != 4:
+            continue
+        by_camera.setdefault(parts[2], {})[parts[3]] = (c, schemas.get(c.schema_id), items)
+    tf_items = [items for cid, items in data.items() if chans[cid].topic == ch.TF]
+    for name, kinds in by_camera.items():
+        cal = kinds.get(ch.CALIBRATION)
+        meta = next(iter(kinds.values()))[0].metadata
+        size = [int(v) if str(v).isdigit() else 0 for v in (meta.get("width"), meta.get("height"))]
+        cam = CameraData(size[0], size[1], np.full((3, 3), np.nan))
+        if cal is not None:
+            t, msgs = _decoded(cal, factory, rec)
+            if msgs:
+                m = msgs[-1]
+                cam.width, cam.height, cam.K = int(m.width), int(m.height), np.array(m.K, float).reshape(3, 3)
+            cam.t = (t - start_ns) / 1e9
+            cam.position, cam.orientation = _camera_poses(tf_items, ch.camera_frame(name), t, factory, schemas, chans)
+        for kind in ch.CAMERA_IMAGES:
+            if kind not in kinds:
+                continue
+            c, schema, items = kinds[kind]
+            setattr(cam, f"t_{kind}", (np.array([ns for ns, _ in items], np.int64) - start_ns) / 1e9)
+            if kind in images:
+                t, arrays = _images(kind, kinds[kind], factory, rec)
+                setattr(cam, f"t_{kind}", (t - start_ns) / 1e9)
+                shape = (cam.height, cam.width, 3) if kind == "rgb" else (cam.height, cam.width)
+                dtype = {"rgb": np.uint8, "depth": np.float32, "segmentation": np.uint16}[kind]
+                setattr(cam, kind, np.stack(arrays) if arrays else np.zeros((0, *shape), dtype))
+        out[name] = cam
+    return out
+
+
+def _decoded(entry, factory, rec) -> tuple[np.ndarray, list]:
+    """(log times, messages) of a protobuf channel, leaving out those that do not decode."""
+    c, schema, items = entry
+    decode = factory.decoder_for(c.message_encoding, schema) if schema is not None else None
+    if decode is None:
+        rec.damaged.append(_undecodable(c.topic, ValueError(f"no decoder for {c.message_encoding}")))
+        return np.zeros(0, np.int64), []
+    t, msgs, bad, first = [], [], 0, None
+    for ns, b in items:
+        try:
+            msgs.append(decode(b))
+            t.append(ns)
+        except Exception as err:
+            bad, first = bad + 1, first or err
+    if bad:
+        assert first is not None
+        rec.damaged.append(_undecodable(c.topic, first, bad))
+    return np.array(t, np.int64), msgs
+
+
+def _images(kind: str, entry, factory, rec) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(log times, arrays) of a camera's images of one kind; one that does not decode left out."""
+    c, schema, items = entry
+    t, out, bad, first = [], [], 0, None
+    decode_ros = None
+    if kind == "depth" and schema is not None and schema.name == ch.IMAGE:
+        from mcap_ros2._dynamic import generate_dynamic
+
+        decode_ros = generate_dynamic(schema.name, schema.data.decode())[schema.name]
+    decode_pb = factory.decoder_for(c.message_encoding, schema) if decode_ros is None and schema is not None else None
+    for ns, b in items:
+        try:
+            if decode_ros is not None:
+                image = _raw_image(decode_ros(b))
+            elif decode_pb is None:
+                raise ValueError(f"no decoder for {c.message_encoding} {schema.name if schema else ''}")
+            elif kind == "rgb":
+                image = _png(decode_pb(b).data)
+            else:
+                image = _raw_image(decode_pb(b))
+            out.append(image)
+            t.append(ns)
+        except Exception as err:
+            bad, first = bad + 1, first or err
+    if bad:
+        assert first is not None
+        rec.damaged.append(_undecodable(c.topic, first, bad))
+    if out and len({a.shape for a in out}) > 1:  # sizes that change: the first size's only
+        keep = [i for i, a in enumerate(out) if a.shape == out[0].shape]
+        t, out = [t[i] for i in keep], [out[i] for i in keep]
+    return np.array(t, np.int64), out
+
+
+_RAW = {"32FC1": "<f4", "16UC1": "<u2", "mono16": "<u2", "8UC1": "u1", "mono8": "u1", "rgb8": "u1"}
+
+
+def _raw_image(m) -> np.ndarray:
+    """A RawImage / sensor_msgs Image as an (H, W) or (H, W, 3) array."""
+    enc = str(m.encoding)
+    if enc not in _RAW or getattr(m, "is_bigendian", False):
+        raise ValueError(f"image encoding {enc!r} is not one fondue reads")
+    dt = np.dtype(_RAW[enc])
+    channels = 3 if enc == "rgb8" else 1
+    h, w, step = int(m.height), int(m.width), int(m.step)
+    data = bytes(m.data)
+    if step < w * channels * dt.itemsize or len(data) < step * h:
+        raise ValueError(f"{len(data)} bytes do not hold {h} rows of step {step} ({w} px of {enc})")
+    rows = np.frombuffer(data, np.uint8, count=step * h).reshape(h, step)[:, :w * channels * dt.itemsize]
+    image = np.ascontiguousarray(rows).view(dt).reshape((h, w, 3) if channels == 3 else (h, w))
+    return image.astype(dt.newbyteorder("="))
+
+
+def _png(data: bytes) -> np.ndarray:
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as im:
+        im.load()
+        return np.asarray(im.convert("RGB"), np.uint8)
+
+
+def _camera_poses(tf_items, frame: str, t_ns: np.ndarray, factory, schemas, chans):
+    """The optical frame's pose (world) on /tf at each of ``t_ns``; NaN where none is there."""
+    position = np.full((len(t_ns), 3), np.nan)
+    orientation = np.full((len(t_ns), 4), np.nan)
+    wanted = {int(ns): i for i, ns in enumerate(t_ns)}
+    tf_chan = next((c for c in chans.values() if c.topic == ch.TF), None)
+    schema = schemas.get(tf_chan.schema_id) if tf_chan is not None else None
+    if not wanted or tf_chan is None or schema is None:
+        return position, orientation
+    decode = factory.decoder_for(tf_chan.message_encoding, schema)
+    if decode is None:
+        return position, orientation
+    for items in tf_items:
+        for ns, b in items:
+            i = wanted.get(ns)
+            if i is None:
+                continue
+            try:
+                m = decode(b)
+            except Exception:
+                continue
+            for tr in m.transforms:
+                if tr.child_frame_id == frame and tr.parent_frame_id == ch.WORLD:
+                    x, r = tr.translation, tr.rotation
+                    position[i] = [x.x, x.y, x.z]
+                    orientation[i] = quat.from_xyzw([r.x, r.y, r.z, r.w])
+    return position, orientation
 
 
 def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects, events, timing_out) -> None:

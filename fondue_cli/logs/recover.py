@@ -326,6 +326,7 @@ class _Channel:
     schema_id: int
     count: int = 0
     data: list = field(default_factory=list)  # payloads kept for decoding (errors, events)
+    metadata: dict = field(default_factory=dict)
 
 
 def scan(path: Path, problem: str, profile: str, truncated: bool = True, index: Index | None = None,
@@ -355,7 +356,8 @@ def scan(path: Path, problem: str, profile: str, truncated: bool = True, index: 
                 c.data.append(r.data)
         elif isinstance(r, Channel):
             s = schemas.get(r.schema_id)
-            chans.setdefault(r.id, _Channel(r.topic, s.name if s else "", r.message_encoding, r.schema_id))
+            chans.setdefault(r.id, _Channel(r.topic, s.name if s else "", r.message_encoding, r.schema_id,
+                                            metadata=dict(r.metadata)))
         elif isinstance(r, Schema):
             schemas[r.id] = r
         elif isinstance(r, Metadata):
@@ -364,8 +366,8 @@ def scan(path: Path, problem: str, profile: str, truncated: bool = True, index: 
         elif isinstance(r, Attachment):
             attachments.append(r.name)
     duration = (t1 - t0) / 1e9 if t0 is not None and t1 is not None else 0.0  # both set iff total
-    channels = [ChannelInfo(c.topic, c.schema, c.encoding, c.count, c.count / duration if duration > 0 else None)
-                for _, c in sorted(chans.items())]
+    channels = [ChannelInfo(c.topic, c.schema, c.encoding, c.count, c.count / duration if duration > 0 else None,
+                            c.metadata) for _, c in sorted(chans.items())]
     start = t0_run(metadata, t0)
     events = _events(chans, schemas, start)
     damage = [d.as_dict(start) for d in rec.damaged]

@@ -24,6 +24,10 @@ def _size(n: float) -> str:
     return str(n)
 
 
+def _label(key: str) -> int:
+    return int(key) if key.isdigit() else 1 << 30
+
+
 def format_info(info: LogInfo) -> str:
     lines = []
     state = "TRUNCATED" if info.truncated else "DAMAGED" if info.damaged else "complete"
@@ -102,6 +106,22 @@ def format_info(info: LogInfo) -> str:
             lines.append(f"    {t}{msg}")
     elif summary is not None or info.recovered is not None:
         lines.append("  errors: none")
+    cams = info.cameras
+    if cams:
+        lines.append("  cameras:                images     rate (Hz)   size")
+        for cam in cams:
+            size = f"{cam.width}×{cam.height}" if cam.width and cam.height else "-"
+            for kind in (*ch.CAMERA_IMAGES, ch.CALIBRATION):
+                c = cam.images.get(kind)
+                if c is None:
+                    continue
+                rate = f"{c.rate_hz:9.2f}" if c.rate_hz is not None else "        -"
+                lines.append(f"    {cam.name + ' ' + kind:<20} {c.messages:>9}  {rate}    {size}")
+        labels = info.metadata.get(ch.META_SEGMENTATION)
+        if labels:
+            names = [f"{k}: {v}" for k, v in sorted(labels.items(), key=lambda kv: _label(kv[0]))]
+            lines.append(f"  segmentation labels ({len(names)}): " + ", ".join(names[:12])
+                         + (f", ... and {len(names) - 12} more" if len(names) > 12 else ""))
     lines.append("  channels:")
     width = max((len(c.topic) for c in info.channels), default=10)
     for c in info.channels:

@@ -9,8 +9,15 @@ it, on the same ``message_log_time`` timeline:
 * ``/fondue/ARM/torque_fraction``: τ_i / τ_max,i per joint with the ±1 limits as series;
 * ``/fondue/ARM/robot``: the arm itself, its URDF's link meshes at its base, moved by the
   logged joint states (:mod:`fondue_cli.logs.arms_view`);
+* ``/fondue/cameras/NAME/segmentation``: each camera's segmentation as a SegmentationImage
+  in the camera's image plane, named by an AnnotationContext on ``/fondue/cameras`` (the
+  log's ``fondue.segmentation`` labels). The rest of a camera is Rerun's loader's: the
+  Pinhole of ``/cameras/NAME/calibration`` (``camera/NAME`` → ``camera/NAME_image_plane``),
+  the PNG as an EncodedImage, the depth as a DepthImage (metres), the pose from ``/tf``;
 
-and a blueprint: the 3-D scene on the left; tracking error, torques against limits and
+and a blueprint: the 3-D scene on the left (with each camera's pinhole, image and depth
+points); a column of cameras (per camera, tabs of a 2-D view of the image with the
+segmentation over it, and of the depth); tracking error, torques against limits and
 temperature plots on the right, the event log below. ``--rrd`` writes all of it to a file
 without a viewer (headless, CI). A truncated log is first repaired into a temporary file
 (:func:`fondue_cli.logs.repair.repair`), so what could be recovered is shown.
@@ -36,11 +43,14 @@ TIMELINE = "message_log_time"  # the timeline Rerun's MCAP loader puts every mes
 ARM_COLORS = ((255, 140, 0), (148, 103, 189), (23, 190, 207), (140, 86, 75))
 
 
-def blueprint(arms: list[str], sensors: list[str]):
-    """The layout: 3-D scene | tracking error / torques vs limits / temperature; events."""
+def blueprint(arms: list[str], sensors: list[str], cameras: dict[str, tuple[str, ...]] | None = None):
+    """The layout: 3-D scene | cameras | tracking error / torques vs limits / temperature; events.
+
+    ``cameras``: name -> the kinds of image it has (rgb, depth, segmentation)."""
     quiet_rerun()  # before the SDK is imported: no analytics banner (fondue_cli/quiet.py)
     import rerun.blueprint as rrb
 
+    cameras = cameras or {}
     error = [f"/arms/{a}/tracking_error/position" for a in arms]
     torque = [f"/fondue/{a}/torque_fraction" for a in arms] + ["/fondue/torque_limit"]
     temperature = [f"/sensors/{s}/temperature" for s in sensors] or ["/sensors/**"]
@@ -48,22 +58,49 @@ def blueprint(arms: list[str], sensors: list[str]):
     for a in arms:
         scene += [f"/arms/{a}/pose", f"/arms/{a}/target", f"/fondue/{a}/planned_path", f"/fondue/{a}/measured_path",
                   f"/fondue/{a}/robot/**"]
+    for c, kinds in cameras.items():  # the pinhole, the image in its plane, the depth as points
+        scene += [ch.camera_topic(c, k) for k in (ch.CALIBRATION, "rgb", "depth") if k == ch.CALIBRATION or k in kinds]
+    columns: list[rrb.Container | rrb.View] = [rrb.Spatial3DView(name="scene (world frame)", origin="/",
+                                                                 contents=scene)]
+    if cameras:
+        columns.append(rrb.Vertical(*[camera_views(c, kinds) for c, kinds in cameras.items()]))
+    columns.append(rrb.Vertical(
+        rrb.TimeSeriesView(name="tracking error (m, rad)", origin="/", contents=error),
+        rrb.TimeSeriesView(name="joint torques / limits", origin="/", contents=torque),
+        rrb.TimeSeriesView(name="temperature (°C)", origin="/", contents=temperature),
+    ))
     return rrb.Blueprint(
         rrb.Vertical(
-            rrb.Horizontal(
-                rrb.Spatial3DView(name="scene (world frame)", origin="/", contents=scene),
-                rrb.Vertical(
-                    rrb.TimeSeriesView(name="tracking error (m, rad)", origin="/", contents=error),
-                    rrb.TimeSeriesView(name="joint torques / limits", origin="/", contents=torque),
-                    rrb.TimeSeriesView(name="temperature (°C)", origin="/", contents=temperature),
-                ),
-                column_shares=[3, 2],
-            ),
+            rrb.Horizontal(*columns, column_shares=[3, 2, 2] if cameras else [3, 2]),
             rrb.TextLogView(name="events", origin="/events"),
             row_shares=[4, 1],
         ),
         collapse_panels=True,
     )
+
+
+def segmentation_entity(camera: str) -> str:
+    return f"/fondue/cameras/{camera}/segmentation"
+
+
+def camera_views(camera: str, kinds: tuple[str, ...]):
+    """A camera's tabs: its image with the segmentation over it; its depth (2-D views in the
+    camera's image plane, where Rerun's loader draws the images)."""
+    import rerun.blueprint as rrb
+    from rerun.blueprint.archetypes import SpatialInformation
+
+    plane = SpatialInformation(target_frame=ch.image_plane_frame(camera))
+    image = [ch.camera_topic(camera, "rgb")] if "rgb" in kinds else []
+    if "segmentation" in kinds:
+        image.append(segmentation_entity(camera))
+    views = []
+    if image:
+        views.append(rrb.Spatial2DView(name=f"{camera}: image" + (" + segmentation" if "segmentation" in kinds else ""),
+                                       origin=f"/cameras/{camera}", contents=image, spatial_information=plane))
+    if "depth" in kinds:
+        views.append(rrb.Spatial2DView(name=f"{camera}: depth (m)", origin=f"/cameras/{camera}",
+                                       contents=[ch.camera_topic(camera, "depth")], spatial_information=plane))
+    return rrb.Tabs(*views, name=f"camera {camera}")
 
 
 def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: bool = False,
@@ -95,10 +132,10 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
             src_for_rerun = fixed
         else:
             src_for_rerun = src
-        data = load_log(src_for_rerun, pose_every=10)
+        data = load_log(src_for_rerun, pose_every=10, images=("segmentation",))
         arms = list(data.arms)
         sensors = list(data.temperatures)
-        bp = blueprint(arms, sensors)
+        bp = blueprint(arms, sensors, {name: _kinds(c) for name, c in data.cameras.items()})
         rec = rr.RecordingStream("fondue", recording_id=f"fondue-{src.stem}")
         with contextlib.ExitStack() as stack:
             if rrd is not None:
@@ -110,6 +147,7 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
                 rec.spawn(default_blueprint=bp)
             rec.log_file_from_path(str(src_for_rerun))
             added = _extras(rec, data)
+            added["cameras"] = _cameras(rec, data)
             added["arm_links"] = _arms(rec, data, Path(tmpdir or stack.enter_context(tempfile.TemporaryDirectory(
                 prefix="fondue-view-"))))
             try:
@@ -126,6 +164,41 @@ def build(log: str | os.PathLike, rrd: str | os.PathLike | None = None, spawn: b
             import shutil
 
             shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _kinds(c) -> tuple[str, ...]:
+    """The kinds of image a camera of the log has."""
+    return tuple(k for k in ch.CAMERA_IMAGES if len(getattr(c, f"t_{k}")))
+
+
+def _cameras(rec, data) -> dict[str, int]:
+    """Each camera's segmentation as a SegmentationImage in its image plane, named by the
+    log's labels; -> camera -> frames (calibrations) in the log."""
+    quiet_rerun()
+    import rerun as rr
+    from rerun.encodings import ChannelDatatype, ImageFormat
+
+    if not data.cameras:
+        return {}
+    if data.labels:
+        infos = [rr.AnnotationInfo(id=i, label=name, color=(0, 0, 0, 0) if i == 0 else None)
+                 for i, name in sorted(data.labels.items())]
+        rec.log("/fondue/cameras", rr.AnnotationContext(infos), static=True)
+    out = {}
+    for name, c in data.cameras.items():
+        out[name] = int(len(c.t))
+        seg = c.segmentation
+        if seg is None or not len(seg):
+            continue
+        path = segmentation_entity(name)
+        rec.log(path, rr.CoordinateFrame(ch.image_plane_frame(name)), static=True)
+        ns = (data.start_ns + np.round(c.t_segmentation * 1e9)).astype("datetime64[ns]")
+        fmt = ImageFormat(width=seg.shape[2], height=seg.shape[1], channel_datatype=ChannelDatatype.U16)
+        rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, timestamp=ns)],
+                         columns=rr.SegmentationImage.columns(buffer=[s.tobytes() for s in seg],
+                                                              format=[fmt] * len(seg), opacity=[0.5] * len(seg),
+                                                              draw_order=[1.0] * len(seg)))
+    return out
 
 
 def _arms(rec, data, directory: Path) -> dict[str, list[str]]:
