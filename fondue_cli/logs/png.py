@@ -1,13 +1,15 @@
 """PNG encoding of a camera's RGB images for the log, with zlib and numpy only.
 
 Why not an image library: the project depends on none directly (Pillow comes only with
-matplotlib), and for the renderer's images this encoder is about 4× faster than Pillow's
-(320×240: 0.8 ms at zlib level 1 and 1.9 ms at level 6, against 3.3 and 4.9 ms) at the same
-size, measured on a PyBullet scene. It writes one IHDR (8-bit truecolour, no interlace), one
-IDAT and IEND, each with its CRC-32 (PNG specification, ISO/IEC 15948). Every row uses the
-*Up* filter, ``x'[v] = x[v] − x[v − 1] (mod 256)`` (the first row: *None*), which makes the
-rows of a rendered scene's large flat faces zeros; ``zlib.compress`` releases the GIL.
-Any PNG reader decodes it (the log tests use Pillow's).
+matplotlib), and for the renderer's images this encoder is 2–3.5× faster than Pillow's at
+the same size (median of 30 PyBullet CPU-rendered 320×240 frames of a box and a cylinder:
+0.40 ms and 4.2 KiB at zlib level 1, 0.96 ms and 2.6 KiB at level 6, against Pillow's
+1.43 ms / 4.2 KiB and 1.96 ms / 2.8 KiB; 2 cores shared with other work). It writes one
+IHDR (8-bit truecolour, no interlace), one IDAT and IEND, each with its CRC-32 (PNG
+specification, ISO/IEC 15948). Every row uses the *Up* filter,
+``x'[v] = x[v] − x[v − 1] (mod 256)`` (the first row: *None*), which makes the rows of a
+rendered scene's large flat faces zeros; ``zlib.compress`` releases the GIL. Any PNG reader
+decodes it (the log tests use Pillow's).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import zlib
 import numpy as np
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
-LEVEL = 6  # zlib's default: 1.9 ms and 3.2 KB for a rendered 320×240 scene (level 1: 0.8 ms, 4.8 KB)
+LEVEL = 6  # zlib's default: 0.96 ms and 2.6 KiB for a rendered 320×240 scene (level 1: 0.40 ms, 4.2 KiB)
 _NONE, _UP = 0, 2  # PNG filter types
 
 
