@@ -7,38 +7,42 @@ its worker thread encodes) and through the writer process (``BackgroundLogWriter
 
 1. the cost of ``write_frame`` on the caller's thread (µs per frame: median, p95, max), against
    a plain copy of the frame's three images (the least any writer that keeps them can do):
-   paced at ``--rate`` frames per second (as a camera's renderer gives them; the writer's
-   threads finish a frame before the next), and back to back (the calls then wait for the
-   GIL that the writer's threads hold while they encode and send the frames before);
+   paced at ``--rate`` frames per second between 1 kHz ticks (1 ms sleeps, as the control
+   loop calls it; the writer's threads finish a frame before the next), and back to back (the
+   calls then wait for the GIL that the writer's threads hold while they send the frames
+   before); for the process writer also with ``copy=False`` (the caller hands its arrays over,
+   as the camera rig's frames are);
 2. the time from the first frame to the closed log, back to back (the throughput), per frame;
 3. the background's work per frame, timed on one thread (``CameraChannels.write``: PNG, the
    depth's CDR, protobuf, the MCAP chunks and their zstd) and its ratio to ``write_frame`` on
    the caller's thread;
 4. the PNG encoding alone (fondue_cli/logs/png.py) and the sizes: PNG, depth, segmentation.
 
-Measured once (60 frames of 320×240, 2 cores shared with other work: load average 3.3, so
-the tails are noisy), 24 Dec 2026::
+Measured once (60 frames of 320×240, 2 cores shared with other work: load average 2.5),
+24 Dec 2026::
 
-    a copy of the three images, paced: median 75.4 µs; back to back: median 32.3 µs
-    RunLogWriter        at 10 Hz:     write_frame median  326.5 µs, p95   407.7 µs (4.3× the paced copy)
-    RunLogWriter        back to back: write_frame median 4745.7 µs (it waits: 8 frames queued at most),
-                                      5.46 ms per frame to the closed log, 15 KiB per frame
-    BackgroundLogWriter at 10 Hz:     write_frame median  253.7 µs, p95  2280.0 µs (3.4× the paced copy)
-    BackgroundLogWriter back to back: write_frame median  393.2 µs, p95  4470.6 µs,
-                                      9.55 ms per frame to the closed log
-    the background's work per frame:  median 1519.9 µs, p95 5958.0 µs
-    ratio background work / write_frame: BackgroundLogWriter 6× at 10 Hz, 4× back to back;
-                                         RunLogWriter 5× at 10 Hz
-    PNG encoding: median 921.5 µs; 2.6 KiB against 225 KiB raw (depth 300 KiB, segmentation
+    a copy of the three images, paced: median 116.2 µs; back to back: median 36.6 µs
+    RunLogWriter           at 10 Hz:     write_frame median 424.3 µs, p95 519.9 µs (3.7× the paced copy)
+    RunLogWriter           back to back: write_frame median 2525.3 µs (it waits: 8 frames queued at
+                                         most); 2.62 ms per frame to the closed log, 15 KiB per frame
+    BackgroundLogWriter    at 10 Hz:     write_frame median 352.8 µs, p95 422.7 µs (3.0× the paced copy)
+    BackgroundLogWriter    back to back: write_frame median 478.8 µs, p95 734.3 µs; 4.41 ms per frame
+    ... copy=False         at 10 Hz:     write_frame median 241.0 µs, p95 277.7 µs
+    ... copy=False         back to back: write_frame median  11.1 µs, p95  14.6 µs
+    the background's work per frame:     median 1433.5 µs, p95 1657.4 µs
+    ratio background work / write_frame: BackgroundLogWriter 4× at 10 Hz (6× with copy=False),
+                                         3× back to back (129× with copy=False); RunLogWriter 3×
+    PNG encoding: median 950.3 µs; 2.6 KiB against 225 KiB raw (depth 300 KiB, segmentation
     150 KiB raw, zstd in the chunks)
 
-So the caller keeps about 1/5 of a frame's cost: the checks and the one copy of its
-images (:func:`fondue_cli.logs.frames.owned`; after an idle sleep the copy alone takes 75 µs,
-back to back 32 µs, and ``owned`` about 200 µs paced and 40 µs back to back in a separate
-measurement of 30 frames); the PNG, the CDR and the zstd run elsewhere. At a camera's 2 Hz
-that is a quarter of a millisecond every 500 control steps. Back to back the process writer
-is limited by the pipe (9.5 ms per frame of 675 KiB raw images), the thread writer by the
-encoding (5.5 ms), both far above a camera's rate.
+What the caller keeps is the checks, the one copy and a queue put
+(:func:`fondue_cli.logs.frames.owned`): 11 µs without the copy when the caller runs hot, but
+on this shared machine a call after idle ticks finds its caches gone and takes 10–20× that
+(the same checks measured alone: 159 µs for the first call after the ticks, 23 µs for the
+next one). The PNG, the CDR and the zstd (1.4 ms per frame) run elsewhere. At a camera's 2 Hz
+the caller's part is a quarter to half a millisecond every 500 control steps. Back to back
+the process writer moves a frame (675 KiB of raw images) in 4.4 ms, the thread writer
+encodes one in 2.6 ms, both far above a camera's rate.
 """
 
 from __future__ import annotations
@@ -88,6 +92,14 @@ def frames(n: int, width: int, height: int) -> list:
     return out
 
 
+def _ticks(rate: float) -> None:
+    """The time between two frames at ``rate`` as a 1 kHz loop spends it: 1 ms sleeps. (After
+    one long sleep the next call is much slower on a shared machine, its caches gone: a
+    write_frame without copy took 120 µs after 100 ms of sleep, 22 µs after 1 ms, 7 µs after none.)"""
+    for _ in range(max(1, round(1000.0 / rate))):
+        time.sleep(0.001)
+
+
 def _us(values: list[float]) -> str:
     v = sorted(values)
     return (f"median {statistics.median(v) * 1e6:7.1f} µs, p95 {v[int(0.95 * (len(v) - 1))] * 1e6:7.1f} µs, "
@@ -113,12 +125,12 @@ def main() -> None:
 
     fs = frames(args.frames, width, height)
     print(f"{len(fs)} frames of {width}×{height}: rgb, depth, segmentation")
-    copies = {}  # paced: after a sleep, as write_frame below (a CPU woken from idle is slower)
+    copies = {}  # paced: between 1 kHz ticks, as write_frame below
     for paced in (True, False):
         copies[paced] = []
         for f in fs:
             if paced:
-                time.sleep(1.0 / args.rate)
+                _ticks(args.rate)
             t0 = time.perf_counter()
             _ = (f.rgb.copy(), f.depth.copy(), f.segmentation.copy())
             copies[paced].append(time.perf_counter() - t0)
@@ -127,8 +139,9 @@ def main() -> None:
     labels = Labels(["nothing", "table", "box", "cylinder"])
     caller: list[tuple[str, str, float]] = []  # (writer, how, median s of write_frame)
     with tempfile.TemporaryDirectory(prefix="fondue-bench-frames-") as d:
-        for name, cls in (("RunLogWriter (worker thread)", RunLogWriter),
-                          ("BackgroundLogWriter (process)", BackgroundLogWriter)):
+        for name, cls, copy in (("RunLogWriter (worker thread)", RunLogWriter, True),
+                                ("BackgroundLogWriter (process)", BackgroundLogWriter, True),
+                                ("BackgroundLogWriter, copy=False", BackgroundLogWriter, False)):
             for paced in (True, False):
                 w = cls(Path(d) / "frames.mcap", task, None, info={"backend": "benchmark"})
                 w.set_labels(labels)
@@ -136,16 +149,16 @@ def main() -> None:
                 t_start = time.perf_counter()
                 for f in fs:
                     if paced:
-                        time.sleep(1.0 / args.rate)
+                        _ticks(args.rate)
                     t0 = time.perf_counter()
-                    w.write_frame(f)
+                    w.write_frame(f, copy=copy)
                     calls.append(time.perf_counter() - t0)
                 w.close()
                 total = time.perf_counter() - t_start
                 size = (Path(d) / "frames.mcap").stat().st_size
                 how = f"at {args.rate:g} Hz" if paced else "back to back"
                 caller.append((name, how, statistics.median(calls)))
-                print(f"  {name:<30} {how:>12}: write_frame {_us(calls)}; "
+                print(f"  {name:<32} {how:>12}: write_frame {_us(calls)}; "
                       f"median / copy {statistics.median(calls) / statistics.median(copies[paced]):.1f}×"
                       + ("" if paced else f"; {total / len(fs) * 1e3:.2f} ms per frame to the closed log, "
                          f"{size / len(fs) / 1024:.0f} KiB per frame"))

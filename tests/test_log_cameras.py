@@ -434,15 +434,17 @@ def test_a_truncated_log_keeps_the_frames_before_the_cut_and_repairs(log, frames
     assert r.code == 1 and "TRUNCATED" in r.out and "Traceback" not in r.err + r.out
     rows = {tuple(ln.split()[:2]): ln.split()[2:] for ln in r.out.splitlines() if ln.split()[:1] == ["scene"]}
     assert set(rows) == {("scene", k) for k in (*ch.CAMERA_IMAGES, ch.CALIBRATION)}
-    kept = int(rows[("scene", "calibration")][0])
-    assert 0 < kept < len(fs) and rows[("scene", "rgb")][-1] == "160×120"
+    kept = {kind: int(row[0]) for (_, kind), row in rows.items()}  # a frame's images may span two chunks
+    assert 0 < kept["calibration"] < len(fs) and rows[("scene", "rgb")][-1] == "160×120"
     data = load_log(cut)
     c = data.cameras["scene"]
-    assert data.truncated and len(c.t) == kept
-    np.testing.assert_array_equal(c.t, TIMES[:kept])
-    np.testing.assert_array_equal(c.rgb, np.stack([f.rgb for f in fs[:kept]]))
-    np.testing.assert_array_equal(c.depth, np.stack([f.depth for f in fs[:kept]]))
-    np.testing.assert_array_equal(c.segmentation, np.stack([f.segmentation for f in fs[:kept]]))
+    assert data.truncated and len(c.t) == kept["calibration"]
+    np.testing.assert_array_equal(c.t, TIMES[:kept["calibration"]])
+    for kind in ch.CAMERA_IMAGES:
+        n = kept[kind]
+        assert n > 0
+        np.testing.assert_array_equal(getattr(c, f"t_{kind}"), TIMES[:n])
+        np.testing.assert_array_equal(getattr(c, kind), np.stack([getattr(f, kind) for f in fs[:n]]))
     assert data.labels[2] == "cheese_pack"  # the metadata before the cut
     fixed = tmp_path / "fixed.mcap"
     r = run_cli("log", "repair", str(cut), "-o", str(fixed))
@@ -450,10 +452,10 @@ def test_a_truncated_log_keeps_the_frames_before_the_cut_and_repairs(log, frames
     msgs = python_read(fixed)  # CRCs validated, summary present
     for kind in (*ch.CAMERA_IMAGES, ch.CALIBRATION):
         rows_ = msgs[ch.camera_topic("scene", kind)]
-        assert len(rows_) == kept and rows_[0][1].metadata["image"] == kind
+        assert len(rows_) == kept[kind] and rows_[0][1].metadata["image"] == kind
     r = run_cli("log", "inspect", str(fixed), "--json")
     (cam_info,) = json.loads(r.out)["cameras"]
-    assert cam_info["frames"] == kept and cam_info["width"] == 160
+    assert cam_info["frames"] == kept["calibration"] and cam_info["width"] == 160
     rrd = tmp_path / "fixed.rrd"
     assert rerun_convert(fixed, rrd).returncode == 0
     e = rerun_entities(rrd)
@@ -498,7 +500,7 @@ def test_labels_and_frames_before_the_plan_wait_for_the_log_to_open(tmp_path, fr
     sink.set_labels(labels)
     sink.write_frame(fs[0])
     sink.begin(plan)
-    sink.write_frame(fs[1])
+    sink.write_frame(fs[1], copy=False)
     path = sink.finish()
     msgs = python_read(path)
     assert len(msgs[ch.plan_topic("left")]) >= 1
@@ -509,3 +511,31 @@ def test_labels_and_frames_before_the_plan_wait_for_the_log_to_open(tmp_path, fr
     data = load_log(path)
     assert data.labels == dict(enumerate(labels.names))
     np.testing.assert_array_equal(data.cameras["scene"].rgb, np.stack([fs[0].rgb, fs[1].rgb]))
+
+
+def test_the_caller_may_reuse_its_arrays_at_once_unless_it_hands_them_over(tmp_path, frames):
+    """write_frame copies: the caller's arrays overwritten as soon as it returns (before the
+    encoder has run) leave the log as it was given; copy=False writes the arrays handed over."""
+    from fondue_cli.logs.background import BackgroundLogWriter
+    from fondue_cli.logs.writer import RunLogWriter
+
+    task, plan, _ = two_arm_run()
+    _, fs = frames
+    for cls in (RunLogWriter, BackgroundLogWriter):
+        path = tmp_path / f"{cls.__name__}.mcap"
+        w = cls(path, task, plan, start_ns=START_NS)
+        for f in fs[:2]:
+            mine = pinhole.Frame(**{**f.__dict__, "rgb": f.rgb.copy(), "depth": f.depth.copy(),
+                                    "segmentation": f.segmentation.copy()})
+            w.write_frame(mine)
+            mine.rgb[:] = 0
+            mine.depth[:] = 7.0
+            mine.segmentation[:] = 9
+        w.write_frame(pinhole.Frame(**{**fs[2].__dict__, "rgb": fs[2].rgb.copy()}), copy=False)
+        w.close()
+        from fondue_cli.logs.load import load_log
+
+        c = load_log(path).cameras["scene"]
+        np.testing.assert_array_equal(c.rgb, np.stack([f.rgb for f in fs[:3]]))
+        np.testing.assert_array_equal(c.depth, np.stack([f.depth for f in fs[:3]]))
+        np.testing.assert_array_equal(c.segmentation, np.stack([f.segmentation for f in fs[:3]]))

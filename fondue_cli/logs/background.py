@@ -5,10 +5,11 @@ each call is put on an in-memory queue (O(1), no pickling in the caller's thread
 frame is copied first, :func:`fondue_cli.logs.frames.owned`) and a feeder thread sends it,
 pickled, through a pipe to a writer process
 (``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd
-compression thus happen on another core and never hold the control loop's GIL. Arrays go
-through the pipe out of band (pickle protocol 5: the pickle holds only their shape and type,
-their bytes are written after it as they are), so that sending an image holds the GIL for
-microseconds, not for a copy of its bytes.
+compression thus happen on another core and never hold the control loop's GIL. Large arrays
+(a camera's images) go through the pipe out of band (pickle protocol 5: the pickle holds
+only their shape and type, their bytes are written after it as they are), so that sending an
+image holds the GIL for microseconds, not for a copy of its bytes; small ones (the samples)
+stay in the pickle, one write per call.
 
 * The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
 * If the run's process dies without closing the log (SIGKILL, a crash), the writer
@@ -38,6 +39,9 @@ from fondue_cli.logs.frames import owned, same_intrinsics
 from fondue_cli.logs.meta import command_line
 
 _STOP = None
+#: Arrays of at least this many bytes (a camera's images) go through the pipe out of band;
+#: smaller ones (a chunk of samples: 100 × 7 float64 = 5.6 KB) inside the pickle, one write.
+OUT_OF_BAND_BYTES = 1 << 16
 _READY = b"R"
 
 
@@ -120,11 +124,12 @@ class BackgroundLogWriter:
     def write_temperatures(self, sensor: str, t, celsius, variance=None) -> None:
         self._call("write_temperatures", sensor, t, celsius, variance)
 
-    def write_frame(self, frame: Frame) -> None:
-        """A camera's frame: checked and copied here, encoded in the writer process."""
-        f = owned(frame)
+    def write_frame(self, frame: Frame, *, copy: bool = True) -> None:
+        """A camera's frame: checked here (and copied unless ``copy`` is False: the caller
+        hands its arrays over), encoded in the writer process."""
+        f = owned(frame, copy)
         same_intrinsics(self._intrinsics, f.camera, f.intrinsics)
-        self._call("write_frame", f)
+        self._call("write_frame", f, copy=False)  # the writer process's arrays are its own
 
     def set_labels(self, labels: Labels) -> None:
         self._call("set_labels", Labels(list(labels.names)))
@@ -179,7 +184,14 @@ class BackgroundLogWriter:
 def _send(stream, item) -> None:
     """One call: ``<Q pickle length> <I buffers> <Q length>*buffers``, the pickle, the buffers."""
     buffers: list[pickle.PickleBuffer] = []
-    data = pickle.dumps(item, protocol=5, buffer_callback=buffers.append)
+
+    def out_of_band(b: pickle.PickleBuffer) -> bool:  # False: out of band (a camera's images)
+        if b.raw().nbytes < OUT_OF_BAND_BYTES:
+            return True
+        buffers.append(b)
+        return False
+
+    data = pickle.dumps(item, protocol=5, buffer_callback=out_of_band)
     views = [b.raw() for b in buffers]
     head = struct.pack(f"<QI{len(views)}Q", len(data), len(views), *(v.nbytes for v in views))
     _write_all(stream, head + data)

@@ -2,7 +2,8 @@
 
 ``RunLogWriter.write_frame`` and ``BackgroundLogWriter.write_frame`` call :func:`owned` on
 the caller's thread — the only work done there: shape and type checks and one copy of each
-image (the caller may reuse its arrays as soon as the call returns); the renderer's own
+image (the caller may reuse its arrays as soon as the call returns; ``copy=False`` when they
+are the writer's to keep, as the camera rig's frames are); the renderer's own
 ``body``/``link`` ids are not logged and not copied. Encoding happens elsewhere (a worker
 thread of the writer, in the writer's process). No foxglove import here: the caller's process
 of a background writer never loads it.
@@ -32,8 +33,9 @@ def same_intrinsics(known: dict[str, Intrinsics], camera: str, k: Intrinsics) ->
         raise ValueError(f"camera {camera}: a frame's intrinsics {k} are not the camera's {had}")
 
 
-def owned(frame: Frame) -> Frame:
-    """A copy of ``frame`` with its images checked against its intrinsics; ValueError if one
+def owned(frame: Frame, copy: bool = True) -> Frame:
+    """A copy of ``frame`` with its images checked against its intrinsics (``copy`` False:
+    the same arrays, which the caller hands over and no longer changes); ValueError if one
     has another shape or dtype (rgb (H, W, 3) uint8, depth (H, W) float32, segmentation
     (H, W) uint16), the frame has no image, its time is not ≥ 0, its pose is not finite or
     the camera's name is not a name (``/`` or empty). Every check before any copy."""
@@ -58,5 +60,5 @@ def owned(frame: Frame) -> Frame:
     if not (np.isfinite(p).all() and np.isfinite(q).all()):
         raise ValueError(f"camera {frame.camera}: the pose at t = {frame.t} s is not finite")
     for kind, image in images.items():
-        images[kind] = image.copy(order="C")
+        images[kind] = image.copy(order="C") if copy else np.ascontiguousarray(image)
     return Frame(frame.camera, float(frame.t), p, q, k, **images)

@@ -57,7 +57,7 @@ class McapSink:
         self._plan = None
         self._step: str | None = None
         self._closed_path: Path | None = None
-        self._before_open: list[tuple[str, tuple]] = []  # camera calls before the log opened
+        self._before_open: list[tuple[str, tuple, dict]] = []  # camera calls before the log opened
 
     # ------------------------------------------------------------------ the Sink protocol
 
@@ -121,27 +121,27 @@ class McapSink:
     # labels set when the cameras are attached) waits here and goes to the writer when it opens,
     # so that the log still gets the planned paths.
 
-    def write_frame(self, frame) -> None:
+    def write_frame(self, frame, *, copy: bool = True) -> None:
         """A camera's frame (:class:`fondue_cli.geometry.pinhole.Frame`): ``write_frame`` of
-        the writer (checked and copied on this thread, encoded in the writer's process)."""
+        the writer (checked, and copied unless ``copy`` is False, on this thread; encoded in
+        the writer's process)."""
         if self._writer is None:
             from fondue_cli.logs.frames import owned  # numpy only
 
-            frame = owned(frame)  # the caller may reuse its arrays
-        self._camera_call("write_frame", frame)
+            self._before_open.append(("write_frame", (owned(frame, copy),), {"copy": False}))
+        else:
+            self._writer.write_frame(frame, copy=copy)
 
     def set_labels(self, labels) -> None:
         """The segmentation's names (:class:`fondue_cli.geometry.pinhole.Labels`), before the
         first frame that uses them."""
         from fondue_cli.geometry.pinhole import Labels
 
-        self._camera_call("set_labels", Labels(list(labels.names)))
-
-    def _camera_call(self, name: str, *args) -> None:
+        labels = Labels(list(labels.names))  # the table as it is now
         if self._writer is None:
-            self._before_open.append((name, args))
+            self._before_open.append(("set_labels", (labels,), {}))
         else:
-            getattr(self._writer, name)(*args)
+            self._writer.set_labels(labels)
 
     def close(self, record) -> None:
         if self._writer is None:
@@ -175,8 +175,8 @@ class McapSink:
         else:
             from fondue_cli.logs.writer import RunLogWriter as Writer
         self._writer = Writer(self.path, task, self._plan, info=info, **self.writer_kwargs)
-        for name, args in self._before_open:
-            getattr(self._writer, name)(*args)
+        for name, args, kw in self._before_open:
+            getattr(self._writer, name)(*args, **kw)
         self._before_open.clear()
         return self._writer
 

@@ -382,18 +382,19 @@ class RunLogWriter:
         same_intrinsics({name: cam.k}, name, k)
         return cam
 
-    def write_frame(self, frame: Frame) -> None:
+    def write_frame(self, frame: Frame, *, copy: bool = True) -> None:
         """Log a camera's images at ``frame.t`` (s since the start) with its calibration and its
         optical frame in /tf (:mod:`fondue_cli.logs.camera_log`).
 
-        On the caller's thread: checks (ValueError: shape, dtype, name, intrinsics other than
-        the camera's) and one copy of the images (:func:`~fondue_cli.logs.frames.owned`); the
+        On the caller's thread: checks (ValueError: shape, dtype, name, time, pose, intrinsics
+        other than the camera's) and one copy of the images (:func:`~fondue_cli.logs.frames.owned`;
+        ``copy`` False: none, the caller hands its arrays over and no longer changes them); the
         PNG and CDR encoding and the writing happen on the writer's worker thread, in order.
         At most :data:`MAX_PENDING_FRAMES` frames wait for it: one more waits here for the
         oldest. A frame that fails there is not written and counted: one ``error`` event at
         :meth:`close`. :meth:`flush` and :meth:`close` wait for the frames given before.
         """
-        f = owned(frame)
+        f = owned(frame, copy)
         cam = self._camera(f.camera, f.intrinsics)
         if self._images is None:
             self._images = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fondue-log-images")
