@@ -1,10 +1,15 @@
 """The log writer in its own process, so that logging costs the control loop almost nothing.
 
 :class:`BackgroundLogWriter` has the methods of :class:`~fondue_cli.logs.writer.RunLogWriter`;
-each call is put on an in-memory queue (O(1), no pickling in the caller's thread) and a
-feeder thread sends it, pickled, through a pipe to a writer process
+each call is put on an in-memory queue (O(1), no pickling in the caller's thread; a camera
+frame is copied first, :func:`fondue_cli.logs.frames.owned`) and a feeder thread sends it,
+pickled, through a pipe to a writer process
 (``python -m fondue_cli.logs.background``) that runs a real ``RunLogWriter``. Encoding and zstd
-compression thus happen on another core and never hold the control loop's GIL.
+compression thus happen on another core and never hold the control loop's GIL. Large arrays
+(a camera's images) go through the pipe out of band (pickle protocol 5: the pickle holds
+only their shape and type, their bytes are written after it as they are), so that sending an
+image holds the GIL for microseconds, not for a copy of its bytes; small ones (the samples)
+stay in the pickle, one write per call.
 
 * The writer process ignores SIGINT (Ctrl-C stops the run, which then closes the log).
 * If the run's process dies without closing the log (SIGKILL, a crash), the writer
@@ -29,9 +34,14 @@ import threading
 from pathlib import Path
 
 from fondue_cli.errors import FondueError
+from fondue_cli.geometry.pinhole import Frame, Intrinsics, Labels
+from fondue_cli.logs.frames import owned, same_intrinsics
 from fondue_cli.logs.meta import command_line
 
 _STOP = None
+#: Arrays of at least this many bytes (a camera's images) go through the pipe out of band;
+#: smaller ones (a chunk of samples: 100 × 7 float64 = 5.6 KB) inside the pickle, one write.
+OUT_OF_BAND_BYTES = 1 << 16
 _READY = b"R"
 
 
@@ -50,6 +60,9 @@ class BackgroundLogWriter:
         assert self._proc.stdin is not None and self._proc.stdout is not None  # both piped
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
+        # the cameras' intrinsics (those of each one's first frame), checked here: a mistake
+        # raises in the caller, not in the writer process, where it would end the log
+        self._intrinsics: dict[str, Intrinsics] = {}
         #: samples whose write_samples call is wholly in the pipe: the writer process receives
         #: them even if this process dies now (a pipe's buffer outlives its writer)
         self.sent_samples = 0
@@ -111,6 +124,16 @@ class BackgroundLogWriter:
     def write_temperatures(self, sensor: str, t, celsius, variance=None) -> None:
         self._call("write_temperatures", sensor, t, celsius, variance)
 
+    def write_frame(self, frame: Frame, *, copy: bool = True) -> None:
+        """A camera's frame: checked here (and copied unless ``copy`` is False: the caller
+        hands its arrays over), encoded in the writer process."""
+        f = owned(frame, copy)
+        same_intrinsics(self._intrinsics, f.camera, f.intrinsics)
+        self._call("write_frame", f, copy=False)  # the writer process's arrays are its own
+
+    def set_labels(self, labels: Labels) -> None:
+        self._call("set_labels", Labels(list(labels.names)))
+
     def event(self, t: float, kind: str, message: str = "", *, level: str = "info", step: str | None = None) -> None:
         self._call("event", t, kind, message, level=level, step=step)
 
@@ -159,20 +182,53 @@ class BackgroundLogWriter:
 
 
 def _send(stream, item) -> None:
-    data = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(struct.pack("<Q", len(data)) + data)
+    """One call: ``<Q pickle length> <I buffers> <Q length>*buffers``, the pickle, the buffers."""
+    buffers: list[pickle.PickleBuffer] = []
+
+    def out_of_band(b: pickle.PickleBuffer) -> bool:  # False: out of band (a camera's images)
+        if b.raw().nbytes < OUT_OF_BAND_BYTES:
+            return True
+        buffers.append(b)
+        return False
+
+    data = pickle.dumps(item, protocol=5, buffer_callback=out_of_band)
+    views = [b.raw() for b in buffers]
+    head = struct.pack(f"<QI{len(views)}Q", len(data), len(views), *(v.nbytes for v in views))
+    _write_all(stream, head + data)
+    for v in views:
+        _write_all(stream, v)
+
+
+def _write_all(stream, data) -> None:
+    view = memoryview(data).cast("B")
+    while view.nbytes:
+        n = stream.write(view)
+        view = view[n:]
 
 
 def _recv(stream):
     """The next call, or None at the end of the pipe (a cut-off message counts as the end)."""
-    head = stream.read(8)
-    if len(head) < 8:
+    head = stream.read(12)
+    if len(head) < 12:
         return None
-    (n,) = struct.unpack("<Q", head)
+    n, count = struct.unpack("<QI", head)
+    sizes = stream.read(8 * count)
+    if len(sizes) < 8 * count:
+        return None
     data = stream.read(n)
     if len(data) < n:
         return None
-    return pickle.loads(data)
+    buffers = []
+    for size in struct.unpack(f"<{count}Q", sizes):
+        buf = bytearray(size)
+        view, got = memoryview(buf), 0
+        while got < size:
+            k = stream.readinto(view[got:])
+            if not k:
+                return None
+            got += k
+        buffers.append(buf)
+    return pickle.loads(data, buffers=buffers)
 
 
 def _serve(inp, out) -> int:

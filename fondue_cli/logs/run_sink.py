@@ -57,6 +57,7 @@ class McapSink:
         self._plan = None
         self._step: str | None = None
         self._closed_path: Path | None = None
+        self._before_open: list[tuple[str, tuple, dict]] = []  # camera calls before the log opened
 
     # ------------------------------------------------------------------ the Sink protocol
 
@@ -116,6 +117,32 @@ class McapSink:
         else:
             w.event(t, kind, msg, step=event.arm)
 
+    # The cameras: what comes before the log is open (before begin() gives the plan, e.g. the
+    # labels set when the cameras are attached) waits here and goes to the writer when it opens,
+    # so that the log still gets the planned paths.
+
+    def write_frame(self, frame, *, copy: bool = True) -> None:
+        """A camera's frame (:class:`fondue_cli.geometry.pinhole.Frame`): ``write_frame`` of
+        the writer (checked, and copied unless ``copy`` is False, on this thread; encoded in
+        the writer's process)."""
+        if self._writer is None:
+            from fondue_cli.logs.frames import owned  # numpy only
+
+            self._before_open.append(("write_frame", (owned(frame, copy),), {"copy": False}))
+        else:
+            self._writer.write_frame(frame, copy=copy)
+
+    def set_labels(self, labels) -> None:
+        """The segmentation's names (:class:`fondue_cli.geometry.pinhole.Labels`), before the
+        first frame that uses them."""
+        from fondue_cli.geometry.pinhole import Labels
+
+        labels = Labels(list(labels.names))  # the table as it is now
+        if self._writer is None:
+            self._before_open.append(("set_labels", (labels,), {}))
+        else:
+            self._writer.set_labels(labels)
+
     def close(self, record) -> None:
         if self._writer is None:
             self._open(record.meta)
@@ -148,6 +175,9 @@ class McapSink:
         else:
             from fondue_cli.logs.writer import RunLogWriter as Writer
         self._writer = Writer(self.path, task, self._plan, info=info, **self.writer_kwargs)
+        for name, args, kw in self._before_open:
+            getattr(self._writer, name)(*args, **kw)
+        self._before_open.clear()
         return self._writer
 
 
