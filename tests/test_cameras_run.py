@@ -180,13 +180,22 @@ cameras:
   top: {mount: world, position: [0.4, 0.0, 1.4], look_at: [0.4, 0.0, 0.0], width: 32, height: 24, fov_deg: 60,
         rate_hz: 4}
 """)
-    report = tmp_path / "r.json"
-    res = run_cli("run", str(task), "--report", str(report))
+    report, log = tmp_path / "r.json", tmp_path / "run.mcap"
+    res = run_cli("run", str(task), "--report", str(report), "--log", str(log))
     assert res.code == 0, res.err
     cams = json.loads(report.read_text())["cameras"]
     c = cams["cameras"]["top"]
     assert c["frames"] >= 1 and c["frames"] + c["dropped"] >= 4 and cams["renderer"] in ("tiny", "opengl")
     assert "cameras: top" in res.out
+    # every frame the report counts is in the log, at the camera's pose, with the labels
+    from fondue_cli.logs.load import load_log
+
+    data = load_log(log)
+    got = data.cameras["top"]
+    assert len(got.t) == c["frames"] and got.rgb.shape == (c["frames"], 24, 32, 3)
+    assert got.depth.shape == (c["frames"], 24, 32) and got.segmentation.dtype == np.uint16
+    np.testing.assert_allclose(got.position, np.tile([0.4, 0.0, 1.4], (c["frames"], 1)), atol=1e-9)
+    assert "table" in data.labels.values() and set(np.unique(got.segmentation)) <= set(data.labels)
     res = run_cli("run", str(task), "--report", str(report), "--no-cameras")
     assert res.code == 0, res.err
     assert "cameras" not in json.loads(report.read_text()) and "cameras:" not in res.out
@@ -221,3 +230,26 @@ cameras:
     assert {"table", "box", "right/panda_hand"} <= set(names)
     seen = set(np.unique(np.concatenate([f.segmentation.ravel() for f in frames])).tolist())
     assert seen <= set(range(len(names))) and names.index("box") in seen
+
+
+def test_a_recipe_run_logs_its_cameras_frames(run_cli, tmp_path):
+    """`fondue run RECIPE --log`: the FondueBot scene's three cameras, every frame the report
+    counts in the log, with the labels of the kitchen's objects and the arms' links."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from sweep_recipes import short_recipe
+
+    from fondue_cli.logs.load import load_log
+
+    path = short_recipe(tmp_path)
+    report, log = tmp_path / "r.json", tmp_path / "short.mcap"
+    res = run_cli("run", str(path), "--report", str(report), "--log", str(log))
+    assert res.code == 0, res.err
+    counted = json.loads(report.read_text())["cameras"]["cameras"]
+    data = load_log(log)
+    assert set(data.cameras) == set(counted) == {"scene", "left_wrist", "right_wrist"}
+    for name, c in counted.items():
+        assert c["frames"] >= 1 and len(data.cameras[name].t) == c["frames"], name
+        assert data.cameras[name].rgb.shape[1:] == (240, 320, 3)
+    assert {"caquelon", "wine_bottle", "cheese_pack", "left/panda_hand"} <= set(data.labels.values())

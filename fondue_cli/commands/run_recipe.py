@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -56,7 +57,9 @@ def run_recipe(path: str, *, controller: str | None, gui: bool, model_error: flo
         if recipe.scene.cameras:
             frame_sink: Callable[[Frame], None] | None = None
             labels_sink: Callable[[Labels], None] | None = None
-            # >>> camlog: connect the log here: frame_sink, labels_sink = writer.write_frame, writer.set_labels
+            if log is not None:  # the rig's frames are fresh copies: the log keeps them as they are
+                frame_sink = functools.partial(log.writer.write_frame, copy=False)
+                labels_sink = log.writer.set_labels
             rig = world.attach_cameras(recipe.scene.cameras, frame_sink, labels_sink=labels_sink, periodic=cameras,
                                        warn=click.echo)
         with RecipeProgress() as progress:

@@ -9,6 +9,7 @@ code: 4 for a stopped run, a fault's own (130 for Ctrl-C on the robots).
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 
@@ -54,7 +55,9 @@ def run_file(task_file: str, *, backend: str = "sim", controller: str | None = N
         sink = open_sink(log_file, task, info)
         frame_sink: Callable[[Frame], None] | None = None
         labels_sink: Callable[[Labels], None] | None = None
-        # >>> camlog: connect the log here: frame_sink, labels_sink = writer.write_frame, writer.set_labels
+        if sink is not None:  # the rig's frames are fresh copies: the log keeps them as they are
+            frame_sink = functools.partial(sink.write_frame, copy=False)
+            labels_sink = sink.set_labels
         done = run_in_sim(task, controller, gui=gui, model_error=model_error, seed=seed, sink=sink,
                           log_file=log_file, cameras=cameras, frame_sink=frame_sink, labels_sink=labels_sink,
                           warn=echo)
