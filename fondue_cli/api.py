@@ -402,7 +402,8 @@ def _run_plan_in_sim(plan: _plan.Plan, controller, gui, model_error, seed, sink,
 def read_log(path: str | os.PathLike[str]) -> LogData:
     """A run's (or a plan's) MCAP log as numpy arrays: per arm the joint states, tool poses,
     targets, tracking errors and planned paths; temperatures, events, scene objects; the
-    cameras' images, calibrations and poses (``cameras``, the segmentation's ``labels``). A
+    cameras' images, calibrations and poses (``cameras``, the segmentation's ``labels``); what
+    a recipe's locate steps found (``located``). A
     truncated or damaged log gives what can be read (``truncated``, ``damaged``)."""
     from fondue_cli.logs.load import load_log
 

@@ -33,6 +33,8 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
+
 from fondue_cli.errors import FondueError
 from fondue_cli.geometry.pinhole import Frame, Intrinsics, Labels
 from fondue_cli.logs.frames import owned, same_intrinsics
@@ -133,6 +135,10 @@ class BackgroundLogWriter:
 
     def set_labels(self, labels: Labels) -> None:
         self._call("set_labels", Labels(list(labels.names)))
+
+    def write_located(self, t: float, name: str, points, position, orientation) -> None:
+        self._call("write_located", t, name, np.array(points, dtype=np.float32), np.array(position, float),
+                   np.array(orientation, float))
 
     def event(self, t: float, kind: str, message: str = "", *, level: str = "info", step: str | None = None) -> None:
         self._call("event", t, kind, message, level=level, step=step)

@@ -77,6 +77,16 @@ def camera_frame(camera: str) -> str:
     return f"camera/{camera}"
 
 
+def located_topic(obj: str, kind: str) -> str:
+    """What a recipe's ``locate`` step found of object ``obj``: ``points`` (foxglove.PointCloud
+    in ``world``: the segmented depth points it fitted, float32 x, y, z) or ``pose``
+    (foxglove.PoseInFrame in ``world``: the estimated pose of the object's frame)."""
+    return f"/locate/{obj}/{kind}"
+
+
+LOCATED_KINDS = ("points", "pose")
+
+
 #: What Rerun's MCAP loader appends to an image's frame_id to name the image plane (the child
 #: frame of the Pinhole it makes of a CameraCalibration; images are drawn in that frame).
 IMAGE_PLANE_SUFFIX = "_image_plane"

@@ -62,6 +62,19 @@ class CameraData:
 
 
 @dataclass
+class LocatedData:
+    """What a recipe's ``locate`` steps found of one object (``/locate/NAME/*``), in the order
+    of the steps: times in s since the run's start, the estimated pose in ``world`` and the
+    points each fitted."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # m
+    orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # [w, x, y, z]
+    t_points: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    points: list[np.ndarray] = field(default_factory=list)  # (N, 3) float32, world, m
+
+
+@dataclass
 class LogData:
     path: str
     start_ns: int
@@ -74,6 +87,7 @@ class LogData:
     damaged: list = field(default_factory=list)  # what could not (recover.Damage)
     cameras: dict[str, CameraData] = field(default_factory=dict)
     labels: dict[int, str] = field(default_factory=dict)  # segmentation label -> what it shows
+    located: dict[str, LocatedData] = field(default_factory=dict)  # object -> what locate found
 
     def drawable(self) -> bool:
         """Whether anything can be drawn: a path, an error, a torque or a temperature."""
@@ -133,6 +147,7 @@ def load_log(path: str | Path, pose_every: int = 1, images: tuple[str, ...] = ch
     timing = None
     objects: list[dict] = []
     events: list[dict] = []
+    located: dict[str, LocatedData] = {}
 
     def arm_of(topic: str) -> ArmData:
         return arms.setdefault(topic.split("/")[2], ArmData())
@@ -146,7 +161,7 @@ def load_log(path: str | Path, pose_every: int = 1, images: tuple[str, ...] = ch
         try:
             timing_out: list = []
             _decode_channel(c, schemas.get(c.schema_id), items, start_ns, factory, arm_of, temps, objects,
-                            events, timing_out)
+                            events, timing_out, located)
         except Exception as err:
             rec.damaged.append(_undecodable(c.topic, err))
             continue
@@ -157,7 +172,7 @@ def load_log(path: str | Path, pose_every: int = 1, images: tuple[str, ...] = ch
         a.t_pose, a.position = a.t_pose[order], a.position[order]
     events.sort(key=lambda e: e["t_s"])
     return LogData(str(p), start_ns, arms, temps, timing, objects, events,
-                   rec.stopped is not None or bool(rec.damaged), list(rec.damaged), cameras, labels)
+                   rec.stopped is not None or bool(rec.damaged), list(rec.damaged), cameras, labels, located)
 
 
 def _undecodable(topic: str, err: Exception, count: int | None = None):
@@ -316,8 +331,10 @@ def _camera_poses(tf_items, frame: str, t_ns: np.ndarray, factory, schemas, chan
     return position, orientation
 
 
-def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects, events, timing_out) -> None:
-    """Decode one channel's messages into the arms, temperatures, objects and events."""
+def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects, events, timing_out,
+                    located) -> None:
+    """Decode one channel's messages into the arms, temperatures, objects, events and what the
+    recipe's locate steps found."""
     topic = c.topic
     if schema is not None and schema.name == ch.JOINT_STATE:
         d = _cdr_many(schema, [b for _, b in items])
@@ -346,6 +363,19 @@ def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects,
                 a.t_pose, a.position = t, pts
             else:
                 a.t_target, a.target = t, pts
+        elif topic.startswith("/locate/") and schema.name in ("foxglove.PoseInFrame", "foxglove.PointCloud"):
+            got = located.setdefault(topic.split("/")[2], LocatedData())
+            t = np.array([(ns - start_ns) / 1e9 for ns, _ in items])
+            msgs = [decode(b) for _, b in items]
+            if schema.name == "foxglove.PoseInFrame":
+                got.t = t
+                got.position = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
+                                         for m in msgs]).reshape(-1, 3)
+                got.orientation = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y,
+                                             m.pose.orientation.z] for m in msgs]).reshape(-1, 4)
+            else:
+                got.t_points = t
+                got.points = [_xyz(m) for m in msgs]
         elif schema.name == "foxglove.PosesInFrame" and topic.endswith("/plan"):
             for _, b in items:
                 m = decode(b)
@@ -361,6 +391,20 @@ def _decode_channel(c, schema, items, start_ns, factory, arm_of, temps, objects,
                 events.append({"t_s": (ns - start_ns) / 1e9, "level": ch.EVENT_LEVELS.get(int(m.level), "unknown"),
                                "kind": kind, "message": text or kind,
                                "step": m.name if m.name != "fondue" else None})
+
+
+def _xyz(m) -> np.ndarray:
+    """A foxglove.PointCloud of float32 x, y, z (what :meth:`RunLogWriter.write_located`
+    writes) as an (N, 3) array in its frame (its pose applied)."""
+    offsets = {f.name: f.offset for f in m.fields}
+    if set(offsets) < {"x", "y", "z"} or m.point_stride < 12:
+        raise ValueError("the point cloud has no float32 x, y, z")
+    raw = np.frombuffer(m.data, dtype=np.uint8).reshape(-1, m.point_stride)
+    pts = np.stack([raw[:, offsets[k]:offsets[k] + 4].copy().view("<f4")[:, 0] for k in "xyz"], axis=1)
+    p = m.pose.position
+    q = m.pose.orientation
+    R = quat.to_matrix(np.array([q.w, q.x, q.y, q.z])) if (q.w, q.x, q.y, q.z) != (0, 0, 0, 0) else np.eye(3)
+    return (pts @ R.T + np.array([p.x, p.y, p.z])).astype(np.float32)
 
 
 def _cdr_many(schema, payloads: list[bytes]) -> dict:

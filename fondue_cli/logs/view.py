@@ -6,6 +6,8 @@ it, on the same ``message_log_time`` timeline:
 
 * ``/fondue/ARM/planned_path`` and ``/fondue/ARM/measured_path``: LineStrips3D in ``world``;
 * ``/fondue/scene/NAME``: the scene objects (Boxes3D, Ellipsoids3D, Cylinders3D) in ``world``;
+* ``/fondue/located/NAME/points`` and ``.../estimate``: what a recipe's locate steps found of
+  object NAME, the points they fitted (Points3D) and the estimated frame (axes), at each look;
 * ``/fondue/ARM/torque_fraction``: τ_i / τ_max,i per joint with the ±1 limits as series;
 * ``/fondue/ARM/robot``: the arm itself, its URDF's link meshes at its base, moved by the
   logged joint states (:mod:`fondue_cli.logs.arms_view`);
@@ -219,7 +221,7 @@ def _extras(rec, data) -> dict:
     import rerun as rr
 
     world = rr.CoordinateFrame(ch.WORLD)
-    out = {"planned_points": 0, "measured_points": 0}
+    out: dict = {"planned_points": 0, "measured_points": 0}
     for i, (name, a) in enumerate(data.arms.items()):
         color = ARM_COLORS[i % len(ARM_COLORS)]
         if a.plan:
@@ -257,4 +259,14 @@ def _extras(rec, data) -> dict:
                                    colors=[(150, 150, 165)], labels=[o["name"]])
         rec.log(path, arch, world, static=True)
     out["objects"] = len(data.objects)
+    for name, got in data.located.items():  # a recipe's locate steps: each look's points and estimate
+        for t, pts in zip(got.t_points, got.points):
+            rec.set_time(TIMELINE, timestamp=np.datetime64(data.start_ns + round(t * 1e9), "ns"))
+            rec.log(f"/fondue/located/{name}/points", rr.Points3D(pts, colors=[(230, 120, 20)], radii=[0.002]),
+                    world)
+        for t, p, q in zip(got.t, got.position, got.orientation):
+            rec.set_time(TIMELINE, timestamp=np.datetime64(data.start_ns + round(t * 1e9), "ns"))
+            rec.log(f"/fondue/located/{name}/estimate", rr.Transform3D(translation=p, quaternion=rr.Quaternion(
+                xyzw=quat.to_xyzw(q))), rr.TransformAxes3D(0.08), world)
+    out["located"] = sorted(data.located)
     return out

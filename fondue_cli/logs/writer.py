@@ -39,7 +39,10 @@ from foxglove.messages import (
     LinePrimitiveLineType,
     Log,
     LogLevel,
+    PackedElementField,
+    PackedElementFieldNumericType,
     Point3,
+    PointCloud,
     Pose,
     PoseInFrame,
     PosesInFrame,
@@ -178,6 +181,7 @@ class RunLogWriter:
         self._pending: deque[Future] = deque()  # the frames given to the encoder, oldest first
         self._failed: list[str] = []  # the frames it could not write (appended on its thread)
         self._labels: list[str] | None = None
+        self._located: dict[str, tuple] = {}
 
     def _write_inputs(self, task, plan, info: dict, command_line: str | None) -> None:
         run = {
@@ -424,6 +428,33 @@ class RunLogWriter:
             return
         self._labels = names
         self._mcap.write_metadata(ch.META_SEGMENTATION, meta.record({str(i): n for i, n in enumerate(names)}))
+
+    def write_located(self, t: float, name: str, points: np.ndarray, position: np.ndarray,
+                      orientation: np.ndarray) -> None:
+        """What a recipe's ``locate`` step found of object ``name`` at ``t`` (s since the start):
+        ``/locate/NAME/points``, the (N, 3) world points it fitted, as a foxglove.PointCloud in
+        ``world`` (float32 x, y, z, stride 12); ``/locate/NAME/pose``, the estimate
+        (``position`` m, ``orientation`` [w, x, y, z]) as a foxglove.PoseInFrame in ``world``
+        (the step's ``locate`` event says the rest: its residual, pixels, error). ValueError for
+        points not (N, 3) or not finite."""
+        pts = np.asarray(points, dtype=np.float32)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+            raise ValueError(f"the points of {name!r} must be finite, (N, 3); got shape {pts.shape}")
+        p, q = np.asarray(position, float), quat.normalize(np.asarray(orientation, float))
+        chans = self._located.get(name)
+        if chans is None:
+            md = {"object": name, "units": "m"}
+            chans = self._located[name] = (
+                fc.PointCloudChannel(ch.located_topic(name, "points"), context=self._ctx, metadata=md),
+                fc.PoseInFrameChannel(ch.located_topic(name, "pose"), context=self._ctx, metadata=md))
+        ns = self._ns(t)
+        f32 = PackedElementFieldNumericType.Float32
+        fields = [PackedElementField(name=n, offset=4 * i, type=f32) for i, n in enumerate("xyz")]
+        chans[0].log(PointCloud(timestamp=_stamp(ns), frame_id=ch.WORLD, pose=_pose(np.zeros(3), quat.IDENTITY),
+                                point_stride=12, fields=fields, data=np.ascontiguousarray(pts).tobytes()),
+                     log_time=ns)
+        chans[1].log(PoseInFrame(timestamp=_stamp(ns), frame_id=ch.WORLD, pose=_pose(p, q)), log_time=ns)
+        self._t_last = max(self._t_last, t)
 
     # ------------------------------------------------------------------ events
 
