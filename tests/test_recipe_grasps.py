@@ -119,12 +119,12 @@ def test_a_turned_bottle_is_taken_at_the_candidate_with_the_largest_margin(recip
     variant = _turned_bottle(recipe, 90.0)
     with RecipeWorld(variant.scene, variant.env()) as world:
         runner = RecipeRunner(variant, world)
-        for step in variant.steps[:2]:  # reach and grasp the bottle
+        for step in variant.steps[1:3]:  # reach and grasp the bottle
             assert runner._run_with_retries(step), runner.result.reason
         assert world.held[world.arm_names.index("right")].name == "wine_bottle"
         report = build_recipe_report(runner.result, world, "osc")
     (path, arm, scored), = runner.candidates
-    assert (path, arm) == ("0", "right") and len(scored) == 12
+    assert (path, arm) == ("1", "right") and len(scored) == 12
     chosen = report["steps"][0]["grasps"]
     assert len(chosen) == 1 and chosen[0]["arm"] == "right" and chosen[0]["frame"] == "wine_bottle.grasp"
     best = grasps.ranked(scored)[0]
@@ -136,5 +136,5 @@ def test_a_turned_bottle_is_taken_at_the_candidate_with_the_largest_margin(recip
 def test_without_candidates_the_turned_bottle_cannot_be_reached(recipe):
     variant = _turned_bottle(recipe, 90.0, candidates=False)
     with RecipeWorld(variant.scene, variant.env()) as world:
-        ok, why, _ = RecipeRunner(variant, world)._move(variant.steps[0])
+        ok, why, _ = RecipeRunner(variant, world)._move(variant.steps[1])
     assert not ok and "cannot plan" in why

@@ -56,7 +56,7 @@ def test_recipe_structure_is_typed():
 CASES = [
     ("  - {move: {duration: 1.0, arms: {right: {goal: {position: [0.5, -0.3, 0.3]}}}}, "
      "wait: {until: 'pot_temperature > 1', timeout: 5}}\n",
-     "6:5", "must have exactly one of move, task, gripper, wait, repeat, check, not move and wait"),
+     "6:5", "must have exactly one of move, task, gripper, wait, repeat, check, locate, not move and wait"),
     ("  - wait: {until: 'pot_temprature >= 73', timeout: 60}\n",
      "6:19", "reads 'pot_temprature', which neither the parameters nor the scene define"),
     ("  - wait: {until: 'pot_temperature >= ', timeout: 60}\n", "6:", "cannot read 'pot_temperature >= '"),

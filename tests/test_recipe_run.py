@@ -114,13 +114,13 @@ def test_the_report_follows_the_run_report_spec(fondue):
 def test_a_missed_grasp_stops_safely(recipe):
     with RecipeWorld(recipe.scene, recipe.env()) as world:
         runner = RecipeRunner(recipe, world)
-        assert runner._run_with_retries(recipe.steps[0])  # the hand is at the bottle's grasp frame
+        assert runner._run_with_retries(recipe.steps[1])  # the hand is at the bottle's grasp frame
         body = world.bodies["wine_bottle"]
         p, q = world.poses["wine_bottle"]
         world.poses["wine_bottle"] = (p + np.array([0.05, 0.0, 0.0]), q)  # someone moved it
         pb.resetBasePositionAndOrientation(body, (p + [0.05, 0, 0]).tolist(), quat.to_xyzw(q).tolist(),
                                            physicsClientId=world.cid)
-        result = runner.run(from_step=1)
+        result = runner.run(from_step=2)
         assert not result.ok and result.stopped
         assert "grasp the bottle" in result.reason and "not where the grasp expects it" in result.reason
         assert 1 not in world.held
@@ -146,7 +146,7 @@ def test_an_object_out_of_reach_fails_with_a_reason(recipe):
     scene = far_away(recipe.scene, "wine_bottle", 1.5)
     variant = dataclasses.replace(recipe, scene=scene)
     with RecipeWorld(scene, variant.env()) as world:
-        result = RecipeRunner(variant, world).run()
+        result = RecipeRunner(variant, world).run(from_step=1)  # past the look (the bottle is out of view)
     assert not result.ok
     assert result.steps[-1].name == "reach the bottle"
     assert "cannot reach" in result.reason

@@ -119,10 +119,10 @@ def _recipe_cases() -> list[tuple[str, str, Any]]:
         out.append((label, kind, d))
 
     mutate("unknown top key", "recipe", recipe, lambda d: d.update(step=[]))
-    mutate("two actions", "recipe", recipe, lambda d: d["steps"][1].update(check="persons > 0"))
+    mutate("two actions", "recipe", recipe, lambda d: d["steps"][2].update(check="persons > 0"))
     mutate("unknown step key", "recipe", recipe, lambda d: d["steps"][0].update(on_fail="stop"))
-    mutate("unknown motion key", "recipe", recipe, lambda d: d["steps"][0]["move"].update(objects={}))
-    mutate("gripper open and grasp", "recipe", recipe, lambda d: d["steps"][1]["gripper"].update(open=True))
+    mutate("unknown motion key", "recipe", recipe, lambda d: d["steps"][1]["move"].update(objects={}))
+    mutate("gripper open and grasp", "recipe", recipe, lambda d: d["steps"][2]["gripper"].update(open=True))
     mutate("wait without timeout", "recipe", recipe,
            lambda d: next(s for s in d["steps"] if "wait" in s)["wait"].pop("timeout"))
     mutate("repeat forever", "recipe", recipe,

@@ -12,7 +12,7 @@ from sweep_recipes import ROOT, SCENE
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.sweep import draw as dr
 from fondue_cli.sweep import layout
-from fondue_cli.sweep import scene_edit as se
+from fondue_cli.task import scene_edit as se
 from fondue_cli.task.perturbations import Distribution, space
 from fondue_cli.task.scene import load_scene, world_objects
 
@@ -135,9 +135,9 @@ def test_a_goal_at_a_frame_with_candidates_is_left_to_the_run():
 
     from fondue_cli.errors import Diagnostics
     from fondue_cli.sweep.reach import out_of_reach
-    from fondue_cli.sweep.scene_edit import turn
     from fondue_cli.task import recipe as rc
     from fondue_cli.task.reach import check_reach
+    from fondue_cli.task.scene_edit import turn
 
     recipe = rc.load_recipe(ROOT / "tasks" / "fondue.yaml")
     scene = turn(recipe.scene, "wine_bottle", math.radians(-90.0))
@@ -145,6 +145,6 @@ def test_a_goal_at_a_frame_with_candidates_is_left_to_the_run():
     path, task = rc.validate_motions(variant, Diagnostics(recipe.file), check_reach=False)[0]
     diags = Diagnostics(recipe.file)
     check_reach({"right": dataclasses.replace(task.arms["right"], start=None)}, list(task.constraints), diags)
-    assert path == "0" and diags  # the frame as written: out of reach
+    assert path == "1" and diags  # the frame as written: out of reach
     far = out_of_reach(recipe, scene)
-    assert far is None or far.path != "0", far
+    assert far is None or far.path != "1", far

@@ -43,6 +43,8 @@ from fondue_cli.task.model import CONTROLLERS
 @click.option("--fidelity", type=click.Choice(FIDELITIES), default="physics", show_default=True,
               help="With --perturb-seed: the sweep's fidelity.")
 @click.option("--vary", multiple=True, metavar="NAME=DISTRIBUTION", help="With --perturb-seed: the sweep's --vary.")
+@click.option("--hidden", is_flag=True, help="With --perturb-seed: the sweep's --hidden (the recipe is not "
+              "told the perturbed kitchen; its `locate` steps find it).")
 @click.option("--robot", "robots", multiple=True, metavar="NAME=ADDRESS",
               help="franka: the FCI address of the task's arm NAME (repeat for each arm).")
 @click.option("--realtime", type=click.Choice(["auto", "enforce", "ignore"]), default="auto",
@@ -55,7 +57,7 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         seed: int, log_file: str | None, plot_file: str | None, report_file: str | None,
         from_step: int, resume: str | None, thermometer: str = "model",
         perturb_seed: int | None = None, fidelity: str = "physics", vary: tuple[str, ...] = (),
-        robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False) -> None:
+        robots: tuple[str, ...] = (), realtime: str = "auto", recover: bool = False, hidden: bool = False) -> None:
     """Plan TASK and track it on simulated Pandas; print the tracking figures.
 
     With --backend franka, on real Pandas (or `fondue fci-sim`) through pylibfranka at 1 kHz:
@@ -77,8 +79,8 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
         if gui:
             raise FondueError("--gui is the simulator's window; it has no meaning with --backend franka",
                               exit_code=2)
-        if perturb_seed is not None or vary or fidelity != "physics":
-            raise FondueError("--perturb-seed, --fidelity and --vary replay a rollout of `fondue sweep` "
+        if perturb_seed is not None or vary or fidelity != "physics" or hidden:
+            raise FondueError("--perturb-seed, --fidelity, --vary and --hidden replay a rollout of `fondue sweep` "
                               "in the simulated kitchen (--backend sim)", exit_code=2)
     else:
         if robots or recover or realtime != "auto":
@@ -87,10 +89,10 @@ def run(task_file: str, backend: str, controller: str | None, gui: bool, model_e
             from fondue_cli.commands.sweep import replay
 
             return replay(task_file, perturb_seed, fidelity=fidelity, vary=vary, controller=controller,
-                          log_file=log_file, plot_file=plot_file, report_file=report_file)
-        if perturb_seed is not None or vary or fidelity != "physics":
-            raise FondueError("--perturb-seed, --fidelity and --vary replay a rollout of `fondue sweep` on a recipe",
-                              exit_code=2)
+                          log_file=log_file, plot_file=plot_file, report_file=report_file, hidden=hidden)
+        if perturb_seed is not None or vary or fidelity != "physics" or hidden:
+            raise FondueError("--perturb-seed, --fidelity, --vary and --hidden replay a rollout of `fondue sweep` "
+                              "on a recipe", exit_code=2)
         if is_recipe(task_file):  # a recipe: its state machine in the simulated kitchen
             return run_recipe(task_file, controller=controller, gui=gui, model_error=model_error, seed=seed,
                               log_file=log_file, plot_file=plot_file, report_file=report_file,

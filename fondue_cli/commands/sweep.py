@@ -74,9 +74,13 @@ def perturbation_space(recipe, vary: tuple[str, ...]) -> dict:
               help="One line per rollout (default: beside --report, with .csv).")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
               help="Success against each perturbation (PNG).")
+@click.option("--hidden", is_flag=True,
+              help="Perturb the true kitchen but not the recipe's scene: only its `locate` steps "
+              "can find where the objects are.")
 def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: str, controller: str | None,
           address: str | None, workers: int | None, serial: bool, report_file: str | None,
-          resume_file: str | None, fresh: bool, csv_file: str | None, plot_file: str | None) -> None:
+          resume_file: str | None, fresh: bool, csv_file: str | None, plot_file: str | None,
+          hidden: bool = False) -> None:
     """Run RECIPE, unedited, on N seeded perturbations of its kitchen — objects moved, turned
     and resized, masses, friction, the burner, the thermometer, the arms' model and bases off
     (docs/recipe-format.md, Sweeps) — as Ray tasks, and report the success rate over the
@@ -94,7 +98,7 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
         address = None
     recipe = load_recipe(recipe_file)
     space = perturbation_space(recipe, vary)
-    defn = rp.definition(recipe, space, fidelity, controller, seed, vary)
+    defn = rp.definition(recipe, space, fidelity, controller, seed, vary, hidden)
     if resume_file and fresh:
         raise FondueError("--resume keeps a report's rollouts and --fresh drops them: give one of them",
                           exit_code=2)
@@ -113,7 +117,7 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
     if seeds:
         where = "in this process" if serial else (f"on the Ray cluster at {address}" if address else
                                                   "on a local Ray instance (starting it)")
-        click.echo(f"{len(seeds)} rollouts of '{recipe.name}' ({fidelity}) {where}")
+        click.echo(f"{len(seeds)} rollouts of '{recipe.name}' ({fidelity}{', hidden' if hidden else ''}) {where}")
     session: dict[str, Any] = {
         "mode": "serial" if serial else "ray", "address": None if serial else (address or "local"),
         "max_retries": 0, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "wall_s": 0.0,
@@ -141,12 +145,13 @@ def sweep(recipe_file: str, n: int, seed: int, vary: tuple[str, ...], fidelity: 
             if seeds and serial:
                 from fondue_cli.sweep.dispatch import run_serial
 
-                session.update(run_serial(recipe, space, seeds, fidelity, controller, on_row))
+                session.update(run_serial(recipe, space, seeds, fidelity, controller, on_row, hidden))
             elif seeds:
                 from fondue_cli.sweep.dispatch import run_ray
 
                 session.update(mode="ray", max_retries=None)
-                session.update(run_ray(recipe, space, seeds, fidelity, controller, on_row, address, workers))
+                session.update(run_ray(recipe, space, seeds, fidelity, controller, on_row, address, workers,
+                                       hidden=hidden))
         except KeyboardInterrupt:
             save()
             done = sum(seed <= s < seed + n and r["outcome"] != "lost" for s, r in rows.items())
@@ -221,7 +226,7 @@ def format_values(values: dict[str, float]) -> str:
 
 
 def replay(path: str, seed: int, *, fidelity: str, vary: tuple[str, ...], controller: str | None,
-           log_file: str | None, plot_file: str | None, report_file: str | None) -> None:
+           log_file: str | None, plot_file: str | None, report_file: str | None, hidden: bool = False) -> None:
     """`fondue run RECIPE --perturb-seed S`: rollout S of a sweep, exactly, with its report."""
     from fondue_cli.commands.progress import RecipeProgress
     from fondue_cli.recipe.report import format_recipe_summary
@@ -233,9 +238,9 @@ def replay(path: str, seed: int, *, fidelity: str, vary: tuple[str, ...], contro
     recipe = load_recipe(path)
     space = perturbation_space(recipe, vary)
 
-    click.echo(f"rollout {seed} of a sweep of '{recipe.name}' ({fidelity}):")
+    click.echo(f"rollout {seed} of a sweep of '{recipe.name}' ({fidelity}{', hidden' if hidden else ''}):")
     with RecipeProgress() as shown:  # as `fondue run RECIPE` shows a run
-        out = rollout(recipe, space, seed, fidelity, controller, log_file=log_file, progress=shown)
+        out = rollout(recipe, space, seed, fidelity, controller, log_file=log_file, progress=shown, hidden=hidden)
     row = out.row
     click.echo(format_values(row["values"]))
     if out.report is not None:

@@ -7,7 +7,9 @@
 #      until the mix is at 73 degrees C (the cheese has melted), then puts the spatula back;
 #   5. the left arm serves: it carries the pot to the serving place.
 # Every goal is written relative to an object of the scene, so the same recipe works when
-# the bottle stands elsewhere or the pot is bigger.
+# the bottle stands elsewhere or the pot is bigger; the first step looks where the pot, the
+# bottle and the cheese are (and how big), so it works when nobody told it too
+# (`fondue sweep --hidden`).
 fondue: 1
 recipe: fondue
 parameters:
@@ -18,6 +20,9 @@ tracking:
   controller: osc
   posture: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # every motion relaxes towards home
 steps:
+  # -- 0. look ---------------------------------------------------------------------------
+  - name: find the pot, the bottle and the cheese
+    locate: {objects: [caquelon, wine_bottle, cheese_pack], camera: scene}   # their poses from the depth image
   # -- 1. wine ---------------------------------------------------------------------------
   - name: reach the bottle
     move:

@@ -31,6 +31,7 @@ from fondue_cli.robot.collision_scene import Held, Obstacle
 from fondue_cli.robot.model import PandaModel
 from fondue_cli.robot.reach import solve_ik
 from fondue_cli.task import model as m
+from fondue_cli.task.scene import Scene
 
 #: How much closer than where it touches a touching pair may come within the step (m).
 SETTLE = 3e-3
@@ -52,15 +53,18 @@ def reached_objects(task: m.Task, body) -> list[tuple[str, str]]:
 
 
 def kitchen_model(world: RecipeWorld, models: dict[str, PandaModel], task: m.Task,
-                  reached: list[tuple[str, str]]) -> CollisionModel:
-    """The collision model of the kitchen now (module docstring)."""
-    scene = world.scene
+                  reached: list[tuple[str, str]], scene: Scene | None = None,
+                  poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> CollisionModel:
+    """The collision model of the kitchen now (module docstring), the objects' shapes from
+    ``scene`` and their poses from ``poses`` (the recipe's knowledge; default the world's)."""
+    scene = scene or world.scene
+    poses = world.poses if poses is None else poses
     held_names = {h.name for h in world.held.values()}
     objects = []
     for name, spec in scene.objects.items():
         if spec.shape is None or name in held_names:
             continue
-        p, q = world.poses.get(name, (spec.position, spec.orientation))
+        p, q = poses.get(name, (spec.position, spec.orientation))
         objects.append(Obstacle(name, np.asarray(p, float), np.asarray(q, float), spec.shape, tuple(spec.parts)))
     held = []
     for i, h in world.held.items():
@@ -82,9 +86,11 @@ def _known(name: str, objects, held, models) -> bool:
 
 
 def kitchen_clearance(world: RecipeWorld, models: dict[str, PandaModel], task: m.Task, body,
-                      q_now: dict[str, np.ndarray]) -> SceneClearance:
-    """The step's :class:`SceneClearance`, its touching pairs relaxed (module docstring)."""
-    model = kitchen_model(world, models, task, reached_objects(task, body))
+                      q_now: dict[str, np.ndarray], scene: Scene | None = None,
+                      poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> SceneClearance:
+    """The step's :class:`SceneClearance`, its touching pairs relaxed (module docstring);
+    ``scene`` and ``poses`` as :func:`kitchen_model`'s."""
+    model = kitchen_model(world, models, task, reached_objects(task, body), scene, poses)
     scene = SceneClearance(model, task_clearance(task), object_clearances(task))
     if not len(model.pairs):
         return scene

@@ -46,7 +46,7 @@ def _arm_figures(result: RecipeResult) -> dict[str, dict[str, Any]]:
 
 
 def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: str, backend: str = "sim",
-                        model_error: float = 0.0, log: str | None = None) -> dict[str, Any]:
+                        model_error: float = 0.0, log: str | None = None, hidden: bool = False) -> dict[str, Any]:
     times = []
     tracked = 0.0
     wall = 0.0
@@ -84,6 +84,8 @@ def build_recipe_report(result: RecipeResult, world: RecipeWorld, controller: st
         "temperatures": temps,
         "contents": {n: c for n, c in world.state.contents.items() if c},
         "spilled": dict(world.state.spilled),
+        "hidden": bool(hidden),
+        "locate": dict(result.located),
     }
 
 
@@ -144,6 +146,14 @@ def format_recipe_summary(report: dict[str, Any]) -> str:
         lines.append(f"  {name}: {t['final_c']:.1f} °C at the end, {t['max_c']:.1f} °C at most")
     for obj, c in report["contents"].items():
         lines.append(f"  {obj}: " + ", ".join(f"{k} {v:.1f}" for k, v in c.items()))
+    for obj, e in report.get("locate", {}).items():
+        err = "" if e["position_error_m"] is None else f", {e['position_error_m'] * 1e3:.1f} mm" + (
+            f" and {abs(e['yaw_error_deg']):.1f} deg" if e["yaw_error_deg"] is not None else "") + " from the truth"
+        lines.append(f"  located {obj}: [{', '.join(f'{x:.3f}' for x in e['position'])}] m, yaw {e['yaw_deg']:.1f} deg"
+                     f"{'' if e['yaw_observed'] else ' (not observable)'}, residual {e['residual_m'] * 1e3:.2f} mm, "
+                     f"{e['pixels']} pixels{err}")
+    if report.get("hidden"):
+        lines.append("  hidden: the recipe was not told the kitchen's perturbations")
     if report["spilled"]:
         lines.append("  spilled: " + ", ".join(f"{k} {v:.1f}" for k, v in report["spilled"].items()))
     if report["log"]:

@@ -1,17 +1,25 @@
 """The recipe's state machine (thesis 4.2.4, fig. 4.31): run the steps, retry, stop safely.
 
 Each step runs against the world as it is when the step starts: a motion is turned into a
-task from the arms' current poses and the objects' current poses
+task from the arms' current poses and the objects' poses as the recipe knows them
 (:func:`fondue_cli.task.recipe.motion_task`), every arm that the step does not move holds
 where it is, and the plan is tracked by the same run loop as `fondue run` on a task. A
 failing step is retried as its ``on_failure`` says; a step that still fails ends the
 recipe: the arms are held still and the result says which step failed and why.
+
+What the recipe knows of the objects (:attr:`RecipeRunner.known`) is where its scene puts
+them — the simulator's truth unless the kitchen is hidden from it (``fondue sweep
+--hidden``) — then where a ``locate`` step found them (:mod:`fondue_cli.recipe.locate`),
+and an object in a hand moves with the hand: grasped at ``T_o`` (believed) with the tool at
+``T_t``, it is believed at ``T_t' T_t⁻¹ T_o`` when the tool is at ``T_t'``, and where it was
+let go of after that.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +34,7 @@ from fondue_cli.logs.record import Event
 from fondue_cli.planning.plan import Plan
 from fondue_cli.planning.verdict import feasible_plan
 from fondue_cli.recipe import grasps
+from fondue_cli.recipe import locate as loc
 from fondue_cli.recipe.clearance import arm_joints, kitchen_clearance, reached_objects
 from fondue_cli.recipe.progress import Gauge, Progress
 from fondue_cli.recipe.world import RecipeWorld
@@ -68,6 +77,8 @@ class RecipeResult:
     sim_s: float = 0.0
     temperatures: list[tuple[float, float]] = field(default_factory=list)  # (t, pot_temperature)
     events: list[Event] = field(default_factory=list)
+    #: object -> what the last locate step found of it (docs/run-report.md, ``locate``)
+    located: dict[str, dict] = field(default_factory=dict)
 
 
 class RecipeRunner:
@@ -82,7 +93,8 @@ class RecipeRunner:
     def __init__(self, recipe: rc.Recipe, world: RecipeWorld, controller: str | None = None,
                  model_error: float = 0.0, seed: int = 0,
                  progress: Callable[[Progress], None] | None = None,
-                 log=None, fidelity: str = "physics") -> None:
+                 log=None, fidelity: str = "physics",
+                 known: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         self.recipe = recipe
         self.world = world
         self.controller = controller
@@ -104,8 +116,35 @@ class RecipeRunner:
         self._chosen: list[tuple[str, grasps.Candidate]] = []
         self._index = 0  # the top-level step running (1-based), for the progress events
         self._top: rc.Step | None = None
+        #: the objects' poses as the recipe knows them (module docstring): the world's
+        #: (the scene told) unless ``known`` says otherwise (a hidden kitchen: the recipe's scene)
+        self.known = {n: (np.asarray(p, float).copy(), np.asarray(q, float).copy())
+                      for n, (p, q) in (known if known is not None else world.poses).items()}
+        #: arm index -> (object, its believed pose in the tool frame: position, rotation)
+        self._grips: dict[int, tuple[str, np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ the world's state
+
+    def poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The objects' poses as the recipe knows them now (held ones carried by their hand)."""
+        out = dict(self.known)
+        for arm, (name, p_h, R_h) in self._grips.items():
+            p, R = self.world.tool_pose(arm)
+            out[name] = (p + R @ p_h, quat.from_matrix(R @ R_h))
+        return out
+
+    def _gripped(self, step: rc.GripperStep) -> None:
+        """What the recipe knows after a gripper action that worked."""
+        arm = self.world.arm_names.index(step.arm)
+        if step.action == "grasp" and step.target is not None:
+            name = step.target.split(".")[0]
+            p, R = self.world.tool_pose(arm)
+            po, qo = self.poses().get(name, self.world.poses[name])
+            self._grips[arm] = (name, R.T @ (po - p), R.T @ quat.to_matrix(qo))
+        elif step.action in ("open", "release") and arm in self._grips:
+            name = self._grips[arm][0]
+            self.known[name] = self.poses()[name]
+            del self._grips[arm]
 
     def env(self) -> dict[str, float]:
         env = dict(self.recipe.parameters)
@@ -186,6 +225,8 @@ class RecipeRunner:
         if isinstance(step, rc.GripperStep):
             arm = self.world.arm_names.index(step.arm)
             why = self.world.gripper(arm, step.action, step.width, step.force, step.target)
+            if why is None:
+                self._gripped(step)
             return why is None, why, None
         if isinstance(step, rc.WaitStep):
             return self._wait(step)
@@ -197,7 +238,35 @@ class RecipeRunner:
             return False, f"'{step.condition}' does not hold ({shown})", None
         if isinstance(step, rc.RepeatStep):
             return self._repeat(step)
+        if isinstance(step, rc.LocateStep):
+            return self._locate(step)
         raise AssertionError(f"unknown step {step!r}")
+
+    def _locate(self, step: rc.LocateStep) -> tuple[bool, str | None, None]:
+        """Render the step's camera, fit the objects' shapes, and know them where they were found."""
+        spec = self.recipe.scene.cameras[step.camera]
+        found, scene, frame, why = loc.locate(self.world, self.recipe.scene, spec, step.objects, self.poses())
+        for est in found:
+            self.result.located[est.name] = est.entry()
+            if self.log is not None:
+                err = (f", {est.position_error_m * 1e3:.1f} mm from the truth"
+                       if est.position_error_m is not None else "")
+                self.log.event(self.world.time, "locate",
+                               f"{est.name} at [{', '.join(f'{x:.4f}' for x in est.position)}] m, yaw "
+                               f"{math.degrees(est.yaw):.1f} deg{'' if est.yaw_observed else ' (not observable)'}, "
+                               f"residual {est.residual_m * 1e3:.2f} mm, {est.pixels} pixels{err}")
+        if why is not None:
+            return False, "locate: " + why, None
+        before = self.recipe.scene.objects
+        for name, obj in scene.objects.items():  # the objects found and what moved with them
+            old = before[name]
+            moved = not (np.array_equal(old.position, obj.position)
+                         and np.array_equal(old.orientation, obj.orientation))
+            if name in self.known and (moved or name in step.objects):
+                self.known[name] = (obj.position.copy(), obj.orientation.copy())
+        self.recipe = dataclasses.replace(self.recipe, scene=scene)
+        self._plans.clear()  # the kitchen as known changed
+        return True, None, None
 
     def _move(self, step: rc.MoveStep) -> tuple[bool, str | None, RunResult | None]:
         starts = self.arm_poses()
@@ -242,7 +311,7 @@ class RecipeRunner:
         """The step's whole-arm plan from the arms' joints now, with ``frames`` chosen (or
         None and why not)."""
         diags = Diagnostics(step.file)
-        task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True, frames=frames)
+        task = rc.motion_task(self.recipe, step, starts, self.poses(), diags, check_reach=True, frames=frames)
         if task is None:
             return None, "; ".join(d.message for d in diags.items[:3])
         task = _with_every_arm(task, starts, self.recipe.scene.bases)
@@ -250,7 +319,8 @@ class RecipeRunner:
         try:
             plan = self._plans.get(key)
             if plan is None:
-                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                scene = kitchen_clearance(self.world, self.models, task, step.body, q_now,
+                                          self.recipe.scene, self.poses())
                 plan = self._plans[key] = feasible_plan(task, starts=q_now, fixed_starts=set(task.arms), scene=scene)
         except FondueError as err:
             return None, "cannot plan: " + "; ".join(d.message for d in err.diagnostics[:4])
@@ -266,11 +336,18 @@ class RecipeRunner:
             if not rc.candidates_of(self.recipe, frame) or frame.split(".")[0] in held:
                 continue
             if frame in self.world.frames and arm in starts:
-                p, _ = self.world.frame_pose(frame)
+                p = self._frame_position(frame)
                 if np.linalg.norm(starts[arm].position - p) <= grasps.AT_FRAME_M:
                     continue
             out[arm] = frame
         return out
+
+    def _frame_position(self, frame: str) -> np.ndarray:
+        """Where ``object.frame`` is as the recipe knows it (its chosen candidate, if any)."""
+        name, _, fname = frame.partition(".")
+        p, q = self.poses()[name]
+        fp, _ = self.world.frames.get(frame, self.recipe.scene.objects[name].frames[fname])
+        return p + quat.to_matrix(q) @ fp
 
     def _score_candidates(self, step: rc.MoveStep, choose: dict[str, str], starts: dict[str, m.Pose],
                           q_now: dict[str, np.ndarray]) -> tuple[list[tuple[grasps.Candidate, ...]], str | None]:
@@ -283,12 +360,13 @@ class RecipeRunner:
             for index, pose in enumerate(poses):
                 frames = {**self.world.frames, frame: pose}
                 diags = Diagnostics(step.file)
-                task = rc.motion_task(self.recipe, step, starts, self.world.poses, diags, check_reach=True,
+                task = rc.motion_task(self.recipe, step, starts, self.poses(), diags, check_reach=True,
                                       frames=frames)
                 scene = None
                 if task is not None:
                     task = _with_every_arm(task, starts, self.recipe.scene.bases)
-                    scene = kitchen_clearance(self.world, self.models, task, step.body, q_now)
+                    scene = kitchen_clearance(self.world, self.models, task, step.body, q_now,
+                                          self.recipe.scene, self.poses())
                 scored.append(grasps.score(frame, index, pose, poses[0], arm, task, diags, self.models,
                                            q_now, scene))
             self.candidates.append((step.path, arm, scored))
@@ -308,7 +386,7 @@ class RecipeRunner:
         from the arms' by the tracking error, which the move to the start takes up."""
         arms = tuple((name, tuple(np.round(q, 5))) for name, q in sorted(q_now.items()))
         objects = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5)))
-                        for name, (p, q) in sorted(self.world.poses.items()))
+                        for name, (p, q) in sorted(self.poses().items()))
         held = tuple(sorted((i, h.name) for i, h in self.world.held.items()))
         chosen = tuple((name, tuple(np.round(p, 5)), tuple(np.round(q, 5))) for name, (p, q) in sorted(frames.items()))
         return (step.path, arms, objects, held, chosen)

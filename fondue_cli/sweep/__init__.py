@@ -3,7 +3,8 @@
 The thesis's claim ("allow robots to understand the goal of their task and not actions that
 lead to it") as a measurement. The modules follow a rollout's path:
 
-* :mod:`.scene_edit` — moving, turning and resizing an object with what belongs to it;
+* :mod:`fondue_cli.task.scene_edit` — moving, turning and resizing an object with what belongs
+  to it (in ``task``: a recipe's ``locate`` step edits its scene with it too);
 * :mod:`.layout` — is a perturbed kitchen physically sensible (on the table, nothing overlapping);
 * :mod:`.draw` — one seeded draw of the perturbations (:mod:`fondue_cli.task.perturbations`);
 * :mod:`.reach` — are the recipe's goals within the arms' reach in that kitchen;

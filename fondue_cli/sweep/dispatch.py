@@ -39,19 +39,19 @@ OnRow = Callable[[dict[str, Any]], None]
 
 
 def run_serial(recipe: Recipe, space: dict[str, Distribution], seeds: list[int], fidelity: str,
-               controller: str | None, on_row: OnRow) -> dict[str, Any]:
+               controller: str | None, on_row: OnRow, hidden: bool = False) -> dict[str, Any]:
     """The rollouts one after another in this process."""
     for seed in seeds:
-        on_row(rollout(recipe, space, seed, fidelity, controller).row)
+        on_row(rollout(recipe, space, seed, fidelity, controller, hidden=hidden).row)
     return {"mode": "serial", "address": None, "max_retries": 0, "nodes": 1, "cpus": 1}
 
 
 def _remote_rollout(recipe: Recipe, space: dict[str, Distribution], seed: int, fidelity: str,
-                    controller: str | None) -> dict[str, Any]:
+                    controller: str | None, hidden: bool = False) -> dict[str, Any]:
     """What a Ray worker runs: one rollout's row, with the Ray node that ran it."""
     import ray
 
-    row = rollout(recipe, space, seed, fidelity, controller).row
+    row = rollout(recipe, space, seed, fidelity, controller, hidden=hidden).row
     row["node"] = ray.get_runtime_context().get_node_id()
     return row
 
@@ -85,7 +85,7 @@ def start_ray(address: str | None, workers: int | None) -> Any:
 
 def run_ray(recipe: Recipe, space: dict[str, Distribution], seeds: list[int], fidelity: str,
             controller: str | None, on_row: OnRow, address: str | None = None,
-            workers: int | None = None, warm_up: bool = False) -> dict[str, Any]:
+            workers: int | None = None, warm_up: bool = False, hidden: bool = False) -> dict[str, Any]:
     """The rollouts as Ray tasks, each row to ``on_row`` as it finishes; Ray is shut down after.
 
     ``warm_up`` (benchmarks/sweep.py): first one throwaway rollout per core of the cluster, so
@@ -106,10 +106,10 @@ def run_ray(recipe: Recipe, space: dict[str, Distribution], seeds: list[int], fi
         recipe_ref = ray.put(recipe)
         if warm_up:
             w0 = time.perf_counter()
-            ray.get([task.remote(recipe_ref, space, seeds[0], fidelity, controller)
+            ray.get([task.remote(recipe_ref, space, seeds[0], fidelity, controller, hidden)
                      for _ in range(max(1, info["cpus"]))])
             info["warm_s"] = time.perf_counter() - w0
-        pending = {task.remote(recipe_ref, space, seed, fidelity, controller): seed for seed in seeds}
+        pending = {task.remote(recipe_ref, space, seed, fidelity, controller, hidden): seed for seed in seeds}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:

@@ -26,7 +26,7 @@ import numpy as np
 
 from fondue_cli.sensors.thermal import PotThermalModel
 from fondue_cli.sweep import layout
-from fondue_cli.sweep import scene_edit as se
+from fondue_cli.task import scene_edit as se
 from fondue_cli.task.perturbations import Distribution, split, value_name
 from fondue_cli.task.scene import Scene
 

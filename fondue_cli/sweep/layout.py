@@ -6,7 +6,7 @@ cylinder's two rims of 24 points, a sphere's equator) placed at the object's pos
 projected on the table. A kitchen is sensible when
 
 * every footprint lies on the table (when the scene has one);
-* no two footprints of different groups (:func:`~fondue_cli.sweep.scene_edit.group`: the pot
+* no two footprints of different groups (:func:`~fondue_cli.task.scene_edit.group`: the pot
   with its burner and probe is one) come closer than :data:`CLEARANCE` — by the separating
   axis theorem: two convex polygons are apart by at least ``s`` when their projections on
   one of their edges' normals are ``s`` apart — except pairs that already overlapped as the
@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from fondue_cli.geometry import quaternion as quat
-from fondue_cli.sweep.scene_edit import group
 from fondue_cli.task.scene import ObjectSpec, Scene
+from fondue_cli.task.scene_edit import group
 
 CLEARANCE = 0.01  # m, between the footprints of two groups
 BASE_RADIUS = 0.15  # m, the disc around an arm's base that nothing may cover

@@ -1,13 +1,13 @@
 """The narrow perturbation of the recipe's own tests (tests/test_recipe_run.py).
 
 Every movable object shifted on the table by up to 3 cm (with its group,
-:func:`fondue_cli.sweep.scene_edit.group`: its place marker and the fixed objects within its
+:func:`fondue_cli.task.scene_edit.group`: its place marker and the fixed objects within its
 footprint), with probability 1/2 each the pot 5-20 % wider and the bottle 10-30 % taller.
 `fondue sweep` draws its kitchens differently and wider (:mod:`fondue_cli.sweep.draw`,
 docs/recipe-format.md, Sweeps); this one stays because the recipe test's one rollout runs on
 the kitchen it gives for seed 1, which the FondueBot is known to handle (the sweep's own draw
 of seed 1 at ±3 cm is not: its first step cannot be planned). Its resizing scales the object
-alone (:func:`_scale`), not its group as :func:`~fondue_cli.sweep.scene_edit.widen` does, so
+alone (:func:`_scale`), not its group as :func:`~fondue_cli.task.scene_edit.widen` does, so
 that seed 1 stays the same kitchen.
 """
 
@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from fondue_cli.sweep.scene_edit import far_away, group, shift
 from fondue_cli.task.scene import ObjectSpec, Scene
+from fondue_cli.task.scene_edit import far_away, group, shift
 
 __all__ = ["Perturbation", "far_away", "perturb"]
 

@@ -24,7 +24,7 @@ from fondue_cli.sweep import stats
 from fondue_cli.task.perturbations import Distribution, unit_of
 from fondue_cli.task.recipe import Recipe
 
-DEFINITION = ("recipe", "recipe_sha256", "perturbations", "fidelity", "controller", "seed")
+DEFINITION = ("recipe", "recipe_sha256", "perturbations", "fidelity", "controller", "seed", "hidden")
 FIRST_COLUMNS = ("seed", "outcome", "ok", "unreachable", "reachable", "step", "path", "reason", "wall_s", "sim_s",
                  "layout_attempts", "worker")
 
@@ -39,7 +39,7 @@ def recipe_digest(recipe: Recipe) -> str:
 
 
 def definition(recipe: Recipe, space: dict[str, Distribution], fidelity: str, controller: str | None,
-               seed: int, vary: tuple[str, ...] = ()) -> dict[str, Any]:
+               seed: int, vary: tuple[str, ...] = (), hidden: bool = False) -> dict[str, Any]:
     """What identifies a sweep (a resumed one must agree on every key of :data:`DEFINITION`)."""
     return {
         "fondue": 1,
@@ -50,6 +50,7 @@ def definition(recipe: Recipe, space: dict[str, Distribution], fidelity: str, co
         "controller": controller,
         "seed": seed,
         "vary": list(vary),
+        "hidden": bool(hidden),
         "perturbations": {name: {**d.describe(), "unit": unit_of(name)} for name, d in space.items()},
     }
 
@@ -61,6 +62,8 @@ def replay_command(defn: dict[str, Any], seed: int) -> str:
         words += ["--fidelity", defn["fidelity"]]
     if defn["controller"]:
         words += ["--controller", defn["controller"]]
+    if defn.get("hidden"):
+        words += ["--hidden"]
     for v in defn.get("vary", []):
         words += ["--vary", v]
     return " ".join(shlex.quote(w) for w in words)

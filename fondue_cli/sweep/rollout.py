@@ -18,6 +18,11 @@ Its outcome is one of
 :func:`build_world` is the one place that makes the world a rollout runs in, for a fidelity:
 ``physics`` (PyBullet at 1 kHz, the default and what the headline success rate uses) or
 ``kinematic``.
+
+``hidden``: the world is the perturbed kitchen but the recipe is not told — it runs with
+its nominal scene, and only its ``locate`` steps can find where the objects really are
+(:mod:`fondue_cli.recipe.locate`). Which draws are out of reach is decided on the kitchen as
+it is, told or not, so that the same seeds are rolled out either way.
 """
 
 from __future__ import annotations
@@ -91,14 +96,14 @@ def _failed_step(result: RecipeResult):
 
 def rollout(recipe: Recipe, space: dict[str, Distribution], seed: int, fidelity: str = "physics",
             controller: str | None = None, *, log_file: str | None = None,
-            progress: Callable[[Progress], None] | None = None) -> Rollout:
+            progress: Callable[[Progress], None] | None = None, hidden: bool = False) -> Rollout:
     """Rollout ``seed`` of ``recipe`` under the perturbations ``space``; never raises for a
     failing recipe (FondueError only when the world cannot be built, e.g. the fidelity)."""
     w0 = time.perf_counter()
     d = draw(recipe.scene, space, seed)
     row: dict[str, Any] = {"seed": seed, "outcome": "ok", "ok": False, "unreachable": False, "step": None,
                            "path": None, "reason": None, "values": d.values, "wall_s": 0.0, "sim_s": None,
-                           "layout_attempts": d.layout_attempts, "fidelity": fidelity,
+                           "layout_attempts": d.layout_attempts, "fidelity": fidelity, "hidden": hidden,
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     out = Rollout(row, d)
 
@@ -117,16 +122,22 @@ def rollout(recipe: Recipe, space: dict[str, Distribution], seed: int, fidelity:
         row.update(outcome="unreachable", unreachable=True, step=far.step, path=far.path, reason=far.reason)
         return done()
     world = build_world(d, recipe.env(), fidelity)
+    known = None
+    if hidden:  # the recipe runs with its own scene, not told where things are
+        variant = recipe
+        known = {n: (o.position.copy(), o.orientation.copy()) for n, o in recipe.scene.objects.items()
+                 if n in world.poses}
     try:
         log = None
         if log_file:
             log = _log(variant, log_file, controller, d)
         runner = RecipeRunner(variant, world, controller, d.model_error, seed, progress=progress, log=log,
-                              fidelity=fidelity)
+                              fidelity=fidelity, known=known)
         result = runner.run()
         from fondue_cli.recipe.report import build_recipe_report
 
-        report = build_recipe_report(result, world, controller or "osc", "sim", d.model_error, log_file)
+        report = build_recipe_report(result, world, controller or "osc", "sim", d.model_error, log_file,
+                                     hidden=hidden)
         if log is not None:
             report["log"] = str(log.close(report))
         out.result, out.report = result, report

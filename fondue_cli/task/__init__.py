@@ -7,6 +7,7 @@
   ``constraints:`` list on the knot grid);
 * :mod:`.reach`: the home pose, and whether the poses are within the arm's reach;
 * :mod:`.scene`, :mod:`.recipe`, :mod:`.expressions`: the FondueBot kitchen, recipes and
-  their conditions;
+  their conditions; :mod:`.scene_edit`: an object moved, turned or resized with what belongs
+  to it (the sweep's perturbations, the estimates of a recipe's ``locate`` step);
 * :mod:`.model`: what they all return.
 """

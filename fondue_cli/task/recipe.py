@@ -10,6 +10,8 @@ one of::
     wait:    {until: CONDITION, timeout: SECONDS}
     repeat:  {steps: [...], until: CONDITION, times: N, timeout: SECONDS}
     check:   CONDITION
+    locate:  {objects: [OBJECT, ...], camera: CAMERA} — each object's pose (and size) from
+             the camera's depth and segmentation: goals relative to it use the estimate
 
 plus an optional ``name`` and ``on_failure: stop | {retry: N}``. Conditions and quantities
 are expressions (:mod:`fondue_cli.task.expressions`) of the recipe's ``parameters``, the
@@ -41,7 +43,7 @@ from fondue_cli.task.reader import Keys, Reader
 from fondue_cli.task.scene import Scene, load_scene, read_scene, world_objects
 from fondue_cli.task.yamlnodes import YMap, YNode, YScalar, parse_yaml, read_source
 
-ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check")
+ACTIONS = ("move", "task", "gripper", "wait", "repeat", "check", "locate")
 RUN_NAMES = ("elapsed_s",)  # names every condition may read: seconds since the recipe started
 GRIPPER_MAX_WIDTH = 0.08  # m, the Panda hand fully open
 GRIPPER_MAX_FORCE = 70.0  # N, the Panda hand's continuous force
@@ -57,6 +59,9 @@ GRIPPER_KEYS = Keys(("arm",), GRIPPER_ACTIONS)
 CLOSE_KEYS = Keys((), ("width", "force"))
 WAIT_KEYS = Keys(("until", "timeout"))
 REPEAT_KEYS = Keys(("steps",), ("until", "times", "timeout"))  # `until` and/or `times`
+LOCATE_KEYS = Keys(("objects", "camera"))
+LOCATE_SHAPES = ("cylinder", "box")  # the shapes a locate step fits (fondue_cli.geometry.shape_fit)
+LOCATE_IMAGES = ("depth", "segmentation")  # what its camera must take
 
 
 @dataclass(frozen=True)
@@ -115,6 +120,15 @@ class RepeatStep(Step):
 class CheckStep(Step):
     condition: ex.Expression
     kind = "check"
+
+
+@dataclass(frozen=True)
+class LocateStep(Step):
+    """Estimate the poses of ``objects`` from what ``camera`` sees (fondue_cli/recipe/locate.py)."""
+
+    objects: tuple[str, ...] = ()
+    camera: str = ""
+    kind = "locate"
 
 
 @dataclass(frozen=True)
@@ -405,6 +419,60 @@ class _RecipeBuilder:
         if steps is None or ("until" in rm and until is None) or ("times" in rm and times is None):
             return None
         return RepeatStep(**base, steps=tuple(steps), until=until, times=times, timeout=timeout)
+
+    def _locate(self, node: YNode, what: str, base: dict) -> Step | None:
+        r = self.r
+        lm = r.mapping(node, what, *LOCATE_KEYS)
+        if lm is None or self.scene is None:
+            return None
+        scene = self.scene
+        ok = True
+        seq = r.sequence(lm.get("objects"), f"{what}.objects")
+        names: list[str] = []
+        if seq is not None and len(seq) == 0:
+            r.error(f"{what}.objects is empty", seq, "name the objects to locate, e.g. [caquelon, wine_bottle]")
+            ok = False
+        for item in seq or ():
+            name = r.string(item, f"{what}.objects")
+            if name is None:
+                ok = False
+                continue
+            obj = scene.objects.get(name)
+            if obj is None:
+                close = difflib.get_close_matches(name, list(scene.objects), n=1)
+                r.error(f"{what}.objects names the unknown object '{name}'", item,
+                        f"did you mean '{close[0]}'?" if close else f"objects: {', '.join(scene.objects)}")
+                ok = False
+            elif obj.shape is None or obj.shape["type"] not in LOCATE_SHAPES:
+                kind = "no shape" if obj.shape is None else f"the shape {obj.shape['type']}"
+                r.error(f"{what}: '{name}' has {kind}: a locate step fits its known shape to what the "
+                        "camera sees", item, f"give objects.{name} a shape: {' or '.join(LOCATE_SHAPES)}")
+                ok = False
+            elif name in names:
+                r.error(f"{what}.objects names '{name}' twice", item)
+                ok = False
+            else:
+                names.append(name)
+        camera = r.string(lm.get("camera"), f"{what}.camera")
+        if camera is not None:
+            spec = scene.cameras.get(camera)
+            if spec is None:
+                close = difflib.get_close_matches(camera, list(scene.cameras), n=1)
+                r.error(f"{what}.camera names the unknown camera '{camera}'", lm.get("camera"),
+                        f"did you mean '{close[0]}'?" if close else
+                        (f"the scene's cameras: {', '.join(scene.cameras)}" if scene.cameras else
+                         "the scene has no cameras: add one under `cameras:` (docs/recipe-format.md, Cameras)"))
+                camera = None
+            else:
+                missing = [i for i in LOCATE_IMAGES if i not in spec.images]
+                if missing:
+                    r.error(f"{what}: the camera '{camera}' takes no {' and no '.join(missing)} image",
+                            lm.get("camera"), f"a locate step needs its depth and segmentation: add "
+                            f"{', '.join(missing)} to cameras.{camera}.images")
+                    camera = None
+        if not ok or camera is None or seq is None:
+            return None
+        return LocateStep(**base, objects=tuple(names), camera=camera)
 
     def _check(self, node: YNode, what: str, base: dict) -> Step | None:
         cond = self._condition(node, what)

@@ -282,7 +282,8 @@ def _definitions() -> dict[str, Schema]:
     step = {"name": _word(), "on_failure": {"oneOf": [{"const": "stop"}, _mapping(
         rc.ON_FAILURE_KEYS, {"retry": _integer(0, description="runs again before stopping")})]},
         "move": _ref("motion"), "task": _word("a task file, relative to the recipe"),
-        "gripper": _ref("gripper"), "wait": _ref("wait"), "repeat": _ref("repeat"), "check": _CONDITION}
+        "gripper": _ref("gripper"), "wait": _ref("wait"), "repeat": _ref("repeat"), "check": _CONDITION,
+        "locate": _ref("locate")}
     step_keys = Keys(rc.STEP_KEYS.required, rc.STEP_KEYS.optional + rc.ACTIONS)
     gripper = {"arm": _ARM_NAME, "open": {"const": True}, "release": {"const": True},
                "grasp": _word("an object or OBJECT.FRAME of the scene"), "close": _mapping(rc.CLOSE_KEYS, {
@@ -351,6 +352,11 @@ def _definitions() -> dict[str, Schema]:
             "steps": {"type": "array", "items": _ref("step"), "minItems": 1}, "until": _CONDITION,
             "times": _integer(1), "timeout": _SECONDS},
             anyOf=[{"required": ["until"]}, {"required": ["times"]}]),
+        "locate": _mapping(rc.LOCATE_KEYS, {
+            "objects": {"type": "array", "items": _word("an object of the scene with a cylinder or box shape"),
+                        "minItems": 1, "uniqueItems": True},
+            "camera": _word("a camera of the scene that takes depth and segmentation images")},
+            "estimate the objects' poses from a camera's images (docs/recipe-format.md, Locating objects)"),
         "scene": _mapping(sc.SCENE_KEYS, {
             "fondue": _VERSION, "scene": _word("the scene's name"),
             "table": _mapping(sc.TABLE_KEYS, {"center": _vector(2, "m"),
