@@ -216,3 +216,27 @@ def test_a_hidden_rollout_keeps_the_recipe_nominal_and_locate_finds_the_kitchen(
     p_hidden = np.array(hidden.report["locate"]["caquelon"]["position"])
     assert np.linalg.norm(p_told - p_hidden) < 0.002
     assert dataclasses.replace(look).scene.objects["caquelon"].position[0] == pytest.approx(0.55)
+
+
+def test_fondue_sweep_hidden_says_so_and_replays_hidden(tmp_path, run_cli):
+    """The sweep's definition and rows say `hidden`, a told report cannot be resumed hidden,
+    and `fondue run --perturb-seed S --hidden` replays the hidden rollout."""
+    import json
+
+    recipe = _recipe(tmp_path, LOOK)
+    report = tmp_path / "sweep.json"
+    res = run_cli("sweep", str(recipe), "--perturb", "1", "--serial", "--hidden", "--fidelity", "kinematic",
+                  "--vary", "yaw=off", "--report", str(report))
+    assert res.code == 0, res.err
+    data = json.loads(report.read_text())
+    assert data["hidden"] is True and data["rollouts"][0]["hidden"] is True and data["succeeded"] == 1
+    res = run_cli("sweep", str(recipe), "--perturb", "2", "--serial", "--fidelity", "kinematic",
+                  "--vary", "yaw=off", "--resume", str(report))
+    assert res.code == 2 and "hidden" in res.err
+    out = tmp_path / "run.json"
+    res = run_cli("run", str(recipe), "--perturb-seed", "0", "--hidden", "--fidelity", "kinematic",
+                  "--vary", "yaw=off", "--report", str(out))
+    assert res.code == 0, res.err
+    run = json.loads(out.read_text())
+    assert run["hidden"] is True and run["locate"]["caquelon"]["position_error_m"] < POSITION_TOLERANCE
+    assert "hidden: the recipe was not told" in res.out

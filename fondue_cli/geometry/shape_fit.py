@@ -28,8 +28,10 @@ area-weighted centroid is the centre; its second moment
 ``b²/12`` of a uniform rectangle, so the eigenvector ``e₁`` of the larger one is the long
 side: ``ψ = atan2(e₁,y, e₁,x)`` for ``a ≥ b`` (``− π/2`` otherwise), modulo the box's
 symmetry (π; π/2 for a square top, whose moments do not tell the axes: then the angle of the
-minimum-area rectangle round the top's points). The footprint measured is
-``(√(12 λ₁), √(12 λ₂))``.
+minimum-area rectangle round the top's points). The top's outline is quantised by the pixels
+(a 10 cm side is 16 pixels of the FondueBot's camera: up to ~3° off); the side faces the
+camera sees are not, since their points lie on the faces' planes: each refines the yaw and
+the centre (:func:`_refine_sides`, twice). The footprint measured is ``(√(12 λ₁), √(12 λ₂))``.
 
 **Residual**: the RMS distance of every point to the fitted surface,
 ``√(Σ d_i² / N)``, ``d_i`` the distance from ``p_i`` to the nearest face of the fitted solid

@@ -120,8 +120,10 @@ class RecipeRunner:
         #: (the scene told) unless ``known`` says otherwise (a hidden kitchen: the recipe's scene)
         self.known = {n: (np.asarray(p, float).copy(), np.asarray(q, float).copy())
                       for n, (p, q) in (known if known is not None else world.poses).items()}
-        #: arm index -> (object, its believed pose in the tool frame: position, rotation)
-        self._grips: dict[int, tuple[str, np.ndarray, np.ndarray]] = {}
+        #: arm index -> (object, its believed pose in the tool frame: position, rotation);
+        #: what the hands already hold (a resumed run) is where the world has it in the hand
+        self._grips: dict[int, tuple[str, np.ndarray, np.ndarray]] = {
+            i: (h.name, np.asarray(h.p, float).copy(), np.asarray(h.R, float).copy()) for i, h in world.held.items()}
 
     # ------------------------------------------------------------------ the world's state
 
