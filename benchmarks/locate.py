@@ -9,8 +9,9 @@ One table, measured in this one run.
    (``--hidden``), the FondueBot's scene camera rendered, the shapes fitted
    (fondue_cli/recipe/locate.py). Per object: the largest and the 95th-percentile position
    error (m → mm), the largest yaw error (modulo the shape's symmetry; the bottle's yaw is not
-   observable), the largest size error (the pot's radius, the bottle's height), the largest
-   residual and the fewest pixels; and the wall time per fit (render + fits of three objects).
+   observable), the largest size error (the pot's radius, the bottle's height, the boxes'
+   height), the largest residual and the fewest pixels; and the wall time per step (render +
+   fits of the four objects: the pot, the bottle, the cheese pack and the spatula).
 2. **Told against hidden** (``--rollouts N``, 0 to skip; ~2 minutes per kinematic FondueBot
    rollout on a loaded machine): the same N seeds of ``fondue sweep tasks/fondue.yaml
    --fidelity kinematic``, told and ``--hidden``, serially: the success of each, seed by seed.
@@ -36,7 +37,7 @@ from fondue_cli.sweep.rollout import rollout
 from fondue_cli.task.perturbations import space
 from fondue_cli.task.recipe import load_recipe
 
-OBJECTS = ("caquelon", "wine_bottle", "cheese_pack")
+OBJECTS = ("caquelon", "wine_bottle", "cheese_pack", "spatula")  # tasks/fondue.yaml's locate step
 PLACING = ("position_x", "position_y", "yaw", "diameter", "height")
 
 
@@ -76,7 +77,8 @@ def accuracy(draws: int) -> None:
         yaw = f"{max(yaws):11.2f}" if yaws else f"{'n/a':>11}"
         print(f"{name:<12} {len(r):5d} {a.max() * 1e3:10.2f} {np.percentile(a, 95) * 1e3:10.2f} {yaw} "
               f"{max(x[2] for x in r) * 1e3:11.2f} {max(x[3] for x in r) * 1e3:12.2f} {min(x[4] for x in r):6d}")
-    print(f"render + 3 fits: median {np.median(fit_s) * 1e3:.0f} ms, max {max(fit_s) * 1e3:.0f} ms per step")
+    print(f"render + {len(OBJECTS)} fits: median {np.median(fit_s) * 1e3:.0f} ms, "
+          f"max {max(fit_s) * 1e3:.0f} ms per step")
 
 
 def told_and_hidden(n: int) -> None:

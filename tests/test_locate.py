@@ -29,7 +29,7 @@ from fondue_cli.task.recipe import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "fondue_cli" / "examples" / "scenes" / "fonduebot.yaml"
-OBJECTS = ("caquelon", "wine_bottle", "cheese_pack")
+OBJECTS = ("caquelon", "wine_bottle", "cheese_pack", "spatula")  # the FondueBot's locate step
 POSITION_TOLERANCE = 0.005  # m, the issue's
 YAW_TOLERANCE = 3.0  # degrees
 
@@ -112,7 +112,7 @@ def look(tmp_path_factory):
 
 
 @pytest.mark.parametrize("seed", [0, 3, 7, 11])
-def test_the_pot_the_bottle_and_the_pack_are_found_in_a_perturbed_kitchen(look, seed):
+def test_the_pot_the_bottle_the_pack_and_the_spatula_are_found_in_a_perturbed_kitchen(look, seed):
     """The sweep's default ranges (±10 cm, ±30 deg, the pot's diameter ±20 %, the bottle's
     height ±30 %), the recipe's scene nominal: the estimates within 5 mm and 3 degrees of the
     simulator's truth (measured over 50 draws: benchmarks/locate.py)."""
@@ -142,6 +142,9 @@ def test_the_pot_the_bottle_and_the_pack_are_found_in_a_perturbed_kitchen(look, 
     assert np.linalg.norm(hp[0] - hp[1]) < 0.006
     assert np.linalg.norm(scene.objects["bottle_place"].position - d.world_scene.objects["bottle_place"].position) \
         < POSITION_TOLERANCE
+    # the spatula's support (fixed, in its footprint) moves with it
+    assert np.linalg.norm(scene.objects["spatula_support"].position
+                          - d.world_scene.objects["spatula_support"].position) < POSITION_TOLERANCE
 
 
 # -- the step ------------------------------------------------------------------------------

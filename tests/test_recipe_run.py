@@ -35,15 +35,19 @@ SEED = 1
 
 @pytest.fixture(scope="module")
 def fondue(recipe):
-    """The whole recipe, once for the module's assertions, on a perturbed kitchen:
-    (result, report, world state after it, the perturbation). One rollout, not one on the
-    kitchen as written and another perturbed: each takes a few minutes of the suite's budget
-    (README, Development); the steps of the kitchen as written are run by the tests below."""
+    """The whole recipe, once for the module's assertions, on a perturbed kitchen hidden
+    from it (`fondue sweep --hidden`): the simulator's world is perturbed, the recipe runs
+    with its scene as written, and only its first step (locate) finds where the pot, the
+    bottle, the cheese and the spatula are: (result, report, world state after it, the
+    perturbation). One rollout, not one on the kitchen as written, one told and one hidden:
+    each takes a few minutes of the suite's budget (README, Development); the steps of the
+    kitchen as written are run by the tests below, told rollouts by tests/test_locate.py."""
     scene, what = perturb(recipe.scene, SEED)
-    variant = dataclasses.replace(recipe, scene=scene)
-    with RecipeWorld(scene, variant.env()) as world:
-        result = RecipeRunner(variant, world).run()
-        report = build_recipe_report(result, world, "osc")
+    with RecipeWorld(scene, recipe.env()) as world:
+        nominal = {n: (o.position.copy(), o.orientation.copy()) for n, o in recipe.scene.objects.items()
+                   if n in world.poses}
+        result = RecipeRunner(recipe, world, known=nominal).run()
+        report = build_recipe_report(result, world, "osc", hidden=True)
         state = dict(contents={k: dict(v) for k, v in world.state.contents.items()},
                      spilled=dict(world.state.spilled),
                      temperature=world.state.pots["pot_temperature"].temperature,
@@ -158,3 +162,18 @@ def test_the_same_recipe_works_on_a_perturbed_kitchen(fondue):
     assert result.ok, (what.describe(), result.reason)
     assert len(what.shifts) >= 3, what.describe()  # (this seed swaps neither the pot nor the bottle)
     assert max(np.hypot(*d) for d in what.shifts.values()) > 0.005, what.describe()
+
+
+def test_the_hidden_kitchen_was_found_by_the_locate_step(fondue, recipe):
+    """Not told: the pot and the spatula stood further from where the recipe's scene has them
+    than a grasp forgives (2 cm), and the locate step found each object within 5 mm and 3
+    degrees (the bottle's yaw is not observable)."""
+    result, report, _, what = fondue
+    assert report["hidden"] is True and report["steps"][0]["kind"] == "locate"
+    far = [n for n, d in what.shifts.items() if np.hypot(*d) > 0.02]
+    assert {"caquelon", "spatula"} <= set(far), what.describe()
+    assert set(report["locate"]) == {"caquelon", "wine_bottle", "cheese_pack", "spatula"}
+    for name, e in report["locate"].items():
+        assert e["position_error_m"] < 0.005, (name, e)
+        assert name == "wine_bottle" or abs(e["yaw_error_deg"]) < 3.0, (name, e)
+    assert recipe.scene.objects["caquelon"].position[0] == pytest.approx(0.55)  # the recipe itself unchanged

@@ -69,6 +69,36 @@ def test_a_grasp_where_the_object_is_not_fails(world):
     assert 1 not in world.held
 
 
+def turn_about_z(R: np.ndarray, degrees: float) -> np.ndarray:
+    return quat.to_matrix(quat.from_axis_angle([0.0, 0.0, 1.0], np.radians(degrees))) @ R
+
+
+def test_a_round_object_is_grasped_alike_from_any_side_a_box_is_not(world):
+    """The bottle (a cylinder without parts) turned 25 degrees about its axis is the same
+    bottle: its grasp frame taken as the recipe believes it (unturned) holds; the cheese pack
+    (a box) turned 25 degrees is not grasped at its old frame (25 degrees off)."""
+    p, R = world.frame_pose("wine_bottle.grasp")
+    pb_p, q = world.poses["wine_bottle"]
+    world.poses["wine_bottle"] = (pb_p, quat.from_matrix(turn_about_z(quat.to_matrix(q), 25.0)))
+    pb.resetBasePositionAndOrientation(world.bodies["wine_bottle"], pb_p.tolist(),
+                                       quat.to_xyzw(world.poses["wine_bottle"][1]).tolist(), physicsClientId=world.cid)
+    _, R_turned = world.frame_pose("wine_bottle.grasp")
+    assert np.degrees(quat.angle_between(quat.from_matrix(R), quat.from_matrix(R_turned))) == pytest.approx(25.0)
+    fp, fR = world.grasp_frame_pose("wine_bottle.grasp", R)
+    np.testing.assert_allclose(fp, p, atol=1e-9)
+    np.testing.assert_allclose(fR, R, atol=1e-9)  # the turn about the axis nearest the tool: none
+    put_tool(world, "right", p, R)
+    assert world.gripper(1, "grasp", target="wine_bottle.grasp") is None and 1 in world.held
+    p, R = world.frame_pose("cheese_pack.grasp")
+    pc, qc = world.poses["cheese_pack"]
+    world.poses["cheese_pack"] = (pc, quat.from_matrix(turn_about_z(quat.to_matrix(qc), 25.0)))
+    pb.resetBasePositionAndOrientation(world.bodies["cheese_pack"], pc.tolist(),
+                                       quat.to_xyzw(world.poses["cheese_pack"][1]).tolist(), physicsClientId=world.cid)
+    put_tool(world, "left", p, R)
+    why = world.gripper(0, "grasp", target="cheese_pack.grasp")
+    assert why is not None and "25 degrees" in why and 0 not in world.held
+
+
 def test_fingers_closing_on_nothing_is_a_missed_grasp(world):
     # the frame of the bottle, but the bottle is not under it any more: the hand is "at the
     # frame" by the world's bookkeeping, the fingers meet nothing

@@ -8,8 +8,8 @@
 #   5. the left arm serves: it carries the pot to the serving place.
 # Every goal is written relative to an object of the scene, so the same recipe works when
 # the bottle stands elsewhere or the pot is bigger; the first step looks where the pot, the
-# bottle and the cheese are (and how big), so it works when nobody told it too
-# (`fondue sweep --hidden`).
+# bottle, the cheese and the spatula are (and how big), so it works when nobody told it where
+# they are (`fondue sweep --hidden`).
 fondue: 1
 recipe: fondue
 parameters:
@@ -21,8 +21,8 @@ tracking:
   posture: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # every motion relaxes towards home
 steps:
   # -- 0. look ---------------------------------------------------------------------------
-  - name: find the pot, the bottle and the cheese
-    locate: {objects: [caquelon, wine_bottle, cheese_pack], camera: scene}   # their poses from the depth image
+  - name: find the pot, the bottle, the cheese and the spatula
+    locate: {objects: [caquelon, wine_bottle, cheese_pack, spatula], camera: scene}   # their poses from the depth image
   # -- 1. wine ---------------------------------------------------------------------------
   - name: reach the bottle
     move:

@@ -5,7 +5,12 @@ scene of a recipe in it and the physics a fondue needs:
 
 * **grasps**: closing the fingers on an object's grasp frame holds it only if both fingers
   end in contact with that object and the tool frame is within 2 cm and 15 degrees of the
-  grasp frame; otherwise the grasp fails, with what was wrong. A held object moves with the
+  grasp frame; otherwise the grasp fails, with what was wrong. A round object (a cylinder
+  without parts: the bottle) is the same turned about its axis, so its grasp frame is compared
+  turned by the ``ψ*`` about the object's axis ``R_o e_z`` that brings it nearest the tool:
+  with ``M = R_f Rᵀ R_o`` (``R`` the tool's rotation, ``R_o`` the object's, ``R_f`` the frame's
+  in the object), ``tr(M R_z(ψ))`` is largest at ``ψ* = atan2(M₀₁ − M₁₀, M₀₀ + M₁₁)``, the
+  frame then at ``(p_o + R_o R_z(ψ*) p_f, R_o R_z(ψ*) R_f)``. A held object moves with the
   hand (a kinematic attachment: its mass is not felt by the arm, which is a simplification
   the real robot's load setting covers). Contacts of the fingers with movable objects, and
   of a held object with anything, are part of handling and not collisions.
@@ -246,8 +251,8 @@ class RecipeWorld(SimBackend):
             return f"arm '{a.name}' already holds '{self.held[arm].name}'"
         if any(h.name == obj for h in self.held.values()):
             return f"'{obj}' is already in the other hand"
-        fp, fR = self.frame_pose(target)
         p, R = self.tool_pose(arm)
+        fp, fR = self.grasp_frame_pose(target, R)
         dist = float(np.linalg.norm(p - fp))
         ang = float(quat.angle_between(quat.from_matrix(R), quat.from_matrix(fR)))
         if dist > GRASP_POSITION_TOLERANCE or ang > GRASP_ANGLE_TOLERANCE:
@@ -282,6 +287,24 @@ class RecipeWorld(SimBackend):
             return p.copy(), R
         fp, fq = self.frames.get(target, self.scene.objects[name].frames[frame])
         return p + R @ fp, R @ quat.to_matrix(fq)
+
+    def grasp_frame_pose(self, target: str, R_tool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of the grasp frame ``object.frame`` that a tool turned ``R_tool`` is
+        judged against: :meth:`frame_pose`, or for a round object (a cylinder without parts)
+        that frame turned about the object's axis nearest to ``R_tool`` (module docstring)."""
+        name, _, frame = target.partition(".")
+        spec = self.scene.objects.get(name)
+        if not frame or spec is None or (spec.shape or {}).get("type") != "cylinder" or spec.parts:
+            return self.frame_pose(target)
+        p, q = self.poses[name]
+        Ro = quat.to_matrix(q)
+        fp, fq = self.frames.get(target, spec.frames[frame])
+        Rf = quat.to_matrix(fq)
+        M = Rf @ R_tool.T @ Ro
+        psi = math.atan2(M[0, 1] - M[1, 0], M[0, 0] + M[1, 1])
+        c, s = math.cos(psi), math.sin(psi)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return p + Ro @ Rz @ np.asarray(fp, float), Ro @ Rz @ Rf
 
     def _move_fingers(self, arm: int, target: float, force: float) -> None:
         """Drive both fingers to ``target`` (m each) for GRIPPER_SECONDS with the arm frozen."""
