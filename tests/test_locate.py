@@ -111,7 +111,8 @@ def look(tmp_path_factory):
     return load_recipe(_recipe(tmp_path_factory.mktemp("look"), LOOK), check_reach=False)
 
 
-@pytest.mark.parametrize("seed", [0, 3, 7, 11])
+#: 43: the spatula shows its top and one 1.5 cm face (17 degrees off without the box's yaw search)
+@pytest.mark.parametrize("seed", [0, 3, 7, 11, 43])
 def test_the_pot_the_bottle_the_pack_and_the_spatula_are_found_in_a_perturbed_kitchen(look, seed):
     """The sweep's default ranges (±10 cm, ±30 deg, the pot's diameter ±20 %, the bottle's
     height ±30 %), the recipe's scene nominal: the estimates within 5 mm and 3 degrees of the

@@ -29,9 +29,15 @@ area-weighted centroid is the centre; its second moment
 side: ``ψ = atan2(e₁,y, e₁,x)`` for ``a ≥ b`` (``− π/2`` otherwise), modulo the box's
 symmetry (π; π/2 for a square top, whose moments do not tell the axes: then the angle of the
 minimum-area rectangle round the top's points). The top's outline is quantised by the pixels
-(a 10 cm side is 16 pixels of the FondueBot's camera: up to ~3° off); the side faces the
-camera sees are not, since their points lie on the faces' planes: each refines the yaw and
-the centre (:func:`_refine_sides`, twice). The footprint measured is ``(√(12 λ₁), √(12 λ₂))``.
+(a 10 cm side is 16 pixels of the FondueBot's camera: up to ~3° off; the spatula's 1.5 × 3 cm
+top is 4 × 8 pixels: tens of degrees); the side faces the camera sees are not, since their
+points lie on the faces' planes: each refines the yaw and the centre (:func:`_refine_sides`).
+Which face a side point belongs to depends on the yaw, so a start far off (a thin box, one
+face seen) can settle on a wrong turn: the yaw is therefore first searched over the box's
+period, ``ψ_k = ψ + k Δ`` (``Δ`` = :data:`YAW_STEP`), each with the centre that its faces give
+at that yaw (:func:`_refine_sides` without turning), and the one with the smallest residual
+``ρ(ψ_k)`` (below) is refined by the faces, twice. The footprint measured is
+``(√(12 λ₁), √(12 λ₂))``.
 
 **Residual**: the RMS distance of every point to the fitted surface,
 ``√(Σ d_i² / N)``, ``d_i`` the distance from ``p_i`` to the nearest face of the fitted solid
@@ -54,6 +60,8 @@ PART_MARGIN = 0.01
 MIN_SIDE_POINTS = 40
 #: a box's side face with fewer points than this adds nothing to the top's yaw and centre
 MIN_FACE_POINTS = 8
+#: rad: the step of a box's yaw search over its period (module docstring)
+YAW_STEP = math.radians(1.0)
 
 
 @dataclass(frozen=True)
@@ -210,7 +218,7 @@ def _convex_hull(xy: np.ndarray) -> np.ndarray:
 
 
 def _refine_sides(points: np.ndarray, c: np.ndarray, yaw: float, size: np.ndarray, zt: float,
-                  z_bottom: float) -> tuple[float, np.ndarray, int]:
+                  z_bottom: float, turn: bool = True) -> tuple[float, np.ndarray, int]:
     r"""The yaw and centre from the box's side faces, where the camera sees them: a side
     point's xy lies exactly on its face's vertical plane (not quantised by the pixels as the
     top's outline is). In the box's frame ``(u, v) = R(−ψ)(p − c)`` a point below the top
@@ -218,7 +226,8 @@ def _refine_sides(points: np.ndarray, c: np.ndarray, yaw: float, size: np.ndarra
     least :data:`MIN_FACE_POINTS` points gives its direction (the principal axis of its
     points' xy; the box's turn is that direction's angle less the face's, mod π) and its
     offset (with ``n`` its outward normal, ``n · (p − c) = s/2``: the centre's component
-    along ``n`` is ``mean(n · p) − s/2``). The turns are averaged weighted by the points."""
+    along ``n`` is ``mean(n · p) − s/2``). The turns are averaged weighted by the points
+    (``turn=False``: the yaw kept, only the centre from the faces)."""
     below = (points[:, 2] < zt - TOP_BAND) & (points[:, 2] > z_bottom + TOP_BAND)
     xy = points[below, :2]
     if len(xy) < MIN_FACE_POINTS:
@@ -247,7 +256,8 @@ def _refine_sides(points: np.ndarray, c: np.ndarray, yaw: float, size: np.ndarra
             faces.append((axis, sign, half, m))
     if not counts:
         return yaw, c, 0
-    yaw = yaw + float(np.average(turns, weights=counts))
+    if turn:
+        yaw = yaw + float(np.average(turns, weights=counts))
     cs, sn = math.cos(yaw), math.sin(yaw)
     ex, ey = np.array([cs, sn]), np.array([-sn, cs])
     along: dict[int, list[float]] = {0: [], 1: []}  # e · c = e · m − sign · s/2 of each face
@@ -280,12 +290,21 @@ def fit_box(points: np.ndarray, size: np.ndarray, z_bottom: float, weights: np.n
         yaw, period = _min_area_yaw(xy), 0.5 * math.pi
     else:
         yaw, period = math.atan2(e1[1], e1[0]) - (0.0 if a >= b else 0.5 * math.pi), math.pi
+    h = zt - z_bottom
+    full = np.array([a, b, h])
+    best = (math.inf, yaw, c)
+    for k in range(int(round(period / YAW_STEP))):  # the search over the period
+        yk = yaw + k * YAW_STEP
+        _, ck, _n = _refine_sides(points, c, yk, size, zt, z_bottom, turn=False)
+        rk = _rms(box_distance(points, np.array([ck[0], ck[1], z_bottom + 0.5 * h]), yk, full))
+        if rk < best[0]:
+            best = (rk, yk, ck)
+    _, yaw, c = best
     for _ in range(2):
         yaw, c, _n = _refine_sides(points, c, yaw, size, zt, z_bottom)
     yaw = yaw_hint + wrap(yaw - yaw_hint, period)
-    h = zt - z_bottom
     centre = np.array([c[0], c[1], z_bottom + 0.5 * h])
     long_, short = math.sqrt(12.0 * max(lam[1], 0.0)), math.sqrt(12.0 * max(lam[0], 0.0))
     sx, sy = (long_, short) if a >= b else (short, long_)
-    res = _rms(box_distance(points, centre, yaw, np.array([a, b, h])))
+    res = _rms(box_distance(points, centre, yaw, full))
     return Fit(centre, float(yaw), {"size_x": sx, "size_y": sy, "height": h}, res, len(points), period)
