@@ -15,6 +15,15 @@ One table, measured in this one run.
 2. **Told against hidden** (``--rollouts N``, 0 to skip; ~2 minutes per kinematic FondueBot
    rollout on a loaded machine): the same N seeds of ``fondue sweep tasks/fondue.yaml
    --fidelity kinematic``, told and ``--hidden``, serially: the success of each, seed by seed.
+
+Measured on this 2-core machine (Dec 2026): 1. over 50 draws the largest errors were the pot
+1.35 mm / 1.14°, the bottle 0.79 mm (yaw not observable), the cheese pack 0.85 mm / 0.01°, the
+spatula 0.30 mm / 0.01° (the pot's radius and the bottle's height within 0.9 mm), ~55 ms per
+step. 2. with ``fondue sweep tasks/fondue.yaml --fidelity kinematic --serial [--hidden]``:
+default ranges, seeds 0-19: told 1 of 20, hidden 1 of 20 (seed 4 both; 18 of the 19 failures
+motions that cannot be planned, both ways); milder placing (positions ±3 cm, yaws ±10°, the
+pot's diameter ±10 %, the bottle's height ±15 %), seeds 0-11: told 2 of 12, hidden 2 of 12
+(seeds 7 and 9 both, every other seed failing at the same step both ways).
 """
 
 from __future__ import annotations
