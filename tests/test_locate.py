@@ -174,15 +174,25 @@ def test_a_camera_without_depth_cannot_locate(tmp_path):
     assert "the camera 'scene' takes no depth and no segmentation image" in str(err.value)
 
 
-def test_the_step_updates_what_the_recipe_knows_and_reports_it(look):
+def test_the_step_updates_what_the_recipe_knows_and_reports_it(look, tmp_path):
     """The pot 4 cm off where the recipe's scene says (hidden): after the step the recipe
-    knows it within 5 mm, the report has the estimate and its error."""
+    knows it within 5 mm, the report has the estimate and its error, the log the points the
+    step fitted and the pose the recipe now knows."""
+    from fondue_cli.logs.load import load_log
+    from fondue_cli.recipe.log import RecipeLog
+    from fondue_cli.recipe.runner import _placeholder_task
+    from fondue_cli.task.scene import world_objects
+
     truth = se.shift(look.scene, "caquelon", (0.04, -0.03))
+    task = dataclasses.replace(_placeholder_task(look), objects=world_objects(look.scene))
+    log = RecipeLog(tmp_path / "look.mcap", look, task, info={"backend": "sim"}, background=False)
     with RecipeWorld(truth, look.env()) as world:
         nominal = {n: (o.position, o.orientation) for n, o in look.scene.objects.items() if n in world.poses}
-        runner = RecipeRunner(look, world, known=nominal)
+        runner = RecipeRunner(look, world, known=nominal, log=log)
         assert np.linalg.norm(runner.poses()["caquelon"][0] - world.poses["caquelon"][0]) > 0.04
         result = runner.run()
+        knows = runner.poses()
+        log.close()
         assert result.ok, result.reason
         assert np.linalg.norm(runner.poses()["caquelon"][0] - world.poses["caquelon"][0]) < POSITION_TOLERANCE
         assert np.linalg.norm(runner.poses()["burner"][0] - world.poses["burner"][0]) < POSITION_TOLERANCE
@@ -193,6 +203,16 @@ def test_the_step_updates_what_the_recipe_knows_and_reports_it(look):
                       "position_error_m", "yaw_error_deg"}
     assert e["position_error_m"] < POSITION_TOLERANCE and e["pixels"] > 300
     assert report["locate"]["wine_bottle"]["yaw_error_deg"] is None
+    data = load_log(tmp_path / "look.mcap")
+    assert set(data.located) == set(report["locate"])
+    pot = data.located["caquelon"]
+    np.testing.assert_allclose(pot.position[0], knows["caquelon"][0], atol=1e-12)
+    assert quat.angle_between(pot.orientation[0], knows["caquelon"][1]) < 1e-9
+    reach = np.linalg.norm(pot.points[0][:, :2] - knows["caquelon"][0][:2], axis=1)
+    # the pixels of the pot (its top, rim and side; its handle beyond): most within its radius
+    assert len(pot.points[0]) == e["pixels"] and (reach < e["size"]["radius"] + 0.005).mean() > 0.8
+    (ev,) = [x for x in data.events if x["kind"] == "locate" and x["message"].startswith("caquelon")]
+    assert ev["step"] is not None and "residual" in ev["message"]
 
 
 def test_an_object_out_of_view_fails_the_step_by_name(look):

@@ -74,8 +74,13 @@ class RecipeLog:
         self.writer.write_temperatures(sensor, arr[:, 0], arr[:, 1])
         self._temps_written = len(samples)
 
-    def event(self, t: float, kind: str, message: str, level: str = "info") -> None:
-        self.writer.event(t, kind, message, level=level)
+    def event(self, t: float, kind: str, message: str, level: str = "info", step: str | None = None) -> None:
+        self.writer.event(t, kind, message, level=level, step=step)
+
+    def located(self, t: float, name: str, points: np.ndarray, position: np.ndarray, orientation: np.ndarray) -> None:
+        """What a locate step found of object ``name``: its points and its estimated pose
+        (/locate/NAME/points and /pose, docs/log-format.md)."""
+        self.writer.write_located(t, name, points, position, orientation)
 
     def close(self, report: dict | None = None) -> Path:
         return self.writer.close(report)

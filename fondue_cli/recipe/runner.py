@@ -256,7 +256,10 @@ class RecipeRunner:
                 self.log.event(self.world.time, "locate",
                                f"{est.name} at [{', '.join(f'{x:.4f}' for x in est.position)}] m, yaw "
                                f"{math.degrees(est.yaw):.1f} deg{'' if est.yaw_observed else ' (not observable)'}, "
-                               f"residual {est.residual_m * 1e3:.2f} mm, {est.pixels} pixels{err}")
+                               f"residual {est.residual_m * 1e3:.2f} mm, {est.pixels} pixels{err}",
+                               step=f"{step.path} {step.name}")
+                known = scene.objects[est.name]  # the pose later goals relative_to it use
+                self.log.located(self.world.time, est.name, est.points, known.position, known.orientation)
         if why is not None:
             return False, "locate: " + why, None
         before = self.recipe.scene.objects
