@@ -234,7 +234,8 @@ cameras:
 
 def test_a_recipe_run_logs_its_cameras_frames(run_cli, tmp_path):
     """`fondue run RECIPE --log`: the FondueBot scene's three cameras, every frame the report
-    counts in the log, with the labels of the kitchen's objects and the arms' links."""
+    counts in the log, with the labels of the kitchen's objects and the arms' links; a locate
+    step's camera takes a frame at the step, and what the step found is in the log too."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).parent))
@@ -243,6 +244,11 @@ def test_a_recipe_run_logs_its_cameras_frames(run_cli, tmp_path):
     from fondue_cli.logs.load import load_log
 
     path = short_recipe(tmp_path)
+    text = path.read_text().replace("  - name: above the cheese\n", """  - name: look
+    locate: {objects: [caquelon, cheese_pack], camera: scene}
+  - name: above the cheese
+""")
+    path.write_text(text)
     report, log = tmp_path / "r.json", tmp_path / "short.mcap"
     res = run_cli("run", str(path), "--report", str(report), "--log", str(log))
     assert res.code == 0, res.err
@@ -253,3 +259,7 @@ def test_a_recipe_run_logs_its_cameras_frames(run_cli, tmp_path):
         assert c["frames"] >= 1 and len(data.cameras[name].t) == c["frames"], name
         assert data.cameras[name].rgb.shape[1:] == (240, 320, 3)
     assert {"caquelon", "wine_bottle", "cheese_pack", "left/panda_hand"} <= set(data.labels.values())
+    # the scene camera also at the locate step (between its periodic frames); what it found
+    (t_look,) = [e["t_s"] for e in data.events if e["kind"] == "locate" and e["message"].startswith("caquelon")]
+    assert min(abs(data.cameras["scene"].t - t_look)) < 1e-6 and min(abs(t_look * 2 - round(t_look * 2)), 1) > 1e-3
+    assert set(data.located) == {"caquelon", "cheese_pack"}

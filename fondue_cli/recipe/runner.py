@@ -247,6 +247,13 @@ class RecipeRunner:
     def _locate(self, step: rc.LocateStep) -> tuple[bool, str | None, None]:
         """Render the step's camera, fit the objects' shapes, and know them where they were found."""
         spec = self.recipe.scene.cameras[step.camera]
+        rig = self.world.cameras
+        if rig is not None and rig.periodic and step.camera in rig.names and rig.stopped is None:
+            # the run's cameras (fondue run, not --no-cameras): this camera's images at the step too, for the log
+            try:
+                self.world.capture(step.camera)
+            except FondueError:
+                pass  # the renderer stopped: the rig has said so once; locating needs it not
         found, scene, frame, why = loc.locate(self.world, self.recipe.scene, spec, step.objects, self.poses())
         for est in found:
             self.result.located[est.name] = est.entry()
