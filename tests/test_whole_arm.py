@@ -221,3 +221,41 @@ def test_a_path_moved_around_a_box_out_of_reach_names_the_box_and_the_body():
     assert " s" in first.split("object 'wall'")[1]
     second = str(err.value.diagnostics[1])
     assert "nearest target in time" in second and "blocked.yaml:" in second
+
+
+def test_the_simulators_watch_leaves_out_only_pairs_beyond_its_reach():
+    """SimBackend._watch asks PyBullet's closest points only for bodies whose boxes come
+    within the reach: at 40 random configurations of two arms among objects, it sees the same
+    closest pair and distance as asking every pair (the boxes made infinite)."""
+    import math
+
+    from fondue_cli.robot import panda
+    from fondue_cli.task.model import SceneObject
+
+    objects = [SceneObject("block", np.array([0.45, 0.0, 0.15]), np.array([1.0, 0, 0, 0]),
+                           {"type": "box", "size": np.array([0.1, 0.3, 0.3])}),
+               SceneObject("post", np.array([0.3, 0.35, 0.2]), np.array([1.0, 0, 0, 0]),
+                           {"type": "cylinder", "radius": 0.03, "height": 0.4}),
+               SceneObject("far", np.array([2.0, 2.0, 0.1]), np.array([1.0, 0, 0, 0]),
+                           {"type": "sphere", "radius": 0.05})]
+    arms = [ArmSpec("left", np.array([0.0, 0.3, 0.0]), np.array([1.0, 0, 0, 0])),
+            ArmSpec("right", np.array([0.0, -0.3, 0.0]), np.array([1.0, 0, 0, 0]))]
+    rng = np.random.default_rng(3)
+    lo, hi = np.asarray(panda.Q_MIN), np.asarray(panda.Q_MAX)
+    seen = []
+    with SimBackend(arms, objects=objects) as sim:
+        sim.watch_clearance(reach=0.1)
+        for _ in range(40):
+            for i in range(2):
+                sim.reset(i, lo + (hi - lo) * rng.uniform(0.15, 0.85, 7))
+            sim._seen = None
+            sim._watch()
+            fast = sim._seen
+            sim._seen = None
+            sim._aabb = lambda body: (-math.inf,) * 3 + (math.inf,) * 3  # type: ignore[method-assign]
+            sim._watch()
+            del sim._aabb
+            assert fast == sim._seen
+            seen.append(fast)
+    near = [s for s in seen if s is not None]
+    assert 5 <= len(near) < len(seen)  # some configurations come within the reach, some do not

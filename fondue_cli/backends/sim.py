@@ -27,6 +27,7 @@ model has them locked; measured: one step then matches ABA of the locked model t
 
 from __future__ import annotations
 
+import math
 import os
 import time as _time
 from collections.abc import Callable, Mapping
@@ -165,6 +166,7 @@ class SimBackend:
         self._watch_reach = WATCH_REACH
         self._seen: tuple[float, str, str, float] | None = None
         self._arm_bodies = {a.body for a in self.arms}
+        self._links: dict[int, tuple[int, ...]] = {}  # a body's link indices, for _aabb
         self._wall0 = _time.perf_counter()
         #: the cameras' renderer (:meth:`attach_cameras`), None without cameras
         self.cameras: CameraRig | None = None
@@ -400,14 +402,40 @@ class SimBackend:
         """Pairs the watch leaves out (a subclass adds its own: what a hand holds)."""
         return other == self.table and link in (-1, 0, 1)
 
-    def _watch(self) -> None:
+    def _aabb(self, body: int) -> tuple[float, float, float, float, float, float]:
+        """The box around every link of ``body`` that has a collision shape, now (PyBullet's
+        AABBs, which contain each shape with its margin): (x0, y0, z0, x1, y1, z1)."""
         cid = self.cid
-        bodies = [b for b in self.body_names]
+        links = self._links.get(body)
+        if links is None:
+            links = self._links[body] = tuple(  # those with a collision shape
+                link for link in range(-1, pb.getNumJoints(body, physicsClientId=cid))
+                if pb.getCollisionShapeData(body, link, physicsClientId=cid)) or (-1,)
+        x0 = y0 = z0 = math.inf
+        x1 = y1 = z1 = -math.inf
+        for link in links:
+            lo, hi = pb.getAABB(body, link, physicsClientId=cid)
+            x0, y0, z0 = min(x0, lo[0]), min(y0, lo[1]), min(z0, lo[2])
+            x1, y1, z1 = max(x1, hi[0]), max(y1, hi[1]), max(z1, hi[2])
+        return x0, y0, z0, x1, y1, z1
+
+    def _watch(self) -> None:
+        """The closest points PyBullet finds within the reach r between each arm and every
+        other body. A pair of bodies whose boxes (:meth:`_aabb`) are more than r apart along
+        some axis, e.g. x₀(B) − x₁(A) > r, is farther than r apart: it is not asked (the boxes
+        cost ~1 µs per link, a closest-points query ~20 µs per pair of bodies)."""
+        cid = self.cid
+        r = self._watch_reach
+        boxes = {b: self._aabb(b) for b in self.body_names}
         for i, a in enumerate(self.arms):
-            for other in bodies:
+            A = boxes[a.body]
+            for other, B in boxes.items():
                 if other == a.body or (other in self._arm_bodies and other < a.body):
                     continue
-                for c in pb.getClosestPoints(a.body, other, self._watch_reach, physicsClientId=cid):
+                if (B[0] - A[3] > r or A[0] - B[3] > r or B[1] - A[4] > r or A[1] - B[4] > r
+                        or B[2] - A[5] > r or A[2] - B[5] > r):
+                    continue
+                for c in pb.getClosestPoints(a.body, other, r, physicsClientId=cid):
                     d = float(c[8])
                     if self._seen is not None and d >= self._seen[0]:
                         continue
