@@ -2,7 +2,8 @@
 
 PyBullet's renderer takes OpenGL matrices (camera looking along its −z, y up, column-major).
 :func:`view_matrix` and :func:`projection_matrix` build them from the optical pose and ``K``;
-:func:`linear_depth` undoes OpenGL's depth buffer; :func:`render` returns a
+:func:`linear_depth` undoes OpenGL's depth buffer; :func:`link_pose` is where a camera
+mounted on a link is carried; :func:`render` returns a
 :class:`~fondue_cli.geometry.pinhole.Frame` whose ``body``/``link`` are PyBullet's ids and
 whose ``segmentation`` maps them to stable labels through a lookup table.
 """
@@ -63,6 +64,18 @@ def linear_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
     z = far * near / (far - (far - near) * d)
     z[d >= 1.0] = np.nan
     return z.astype(np.float32)
+
+
+def link_pose(client: int, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+    """The world pose (p, [w, x, y, z]) of ``link``'s URDF frame of ``body`` as PyBullet has it
+    now (link −1: the base): where a camera mounted on that link is carried
+    (:meth:`~fondue_cli.task.cameras.CameraSpec.world_pose` adds the mount's offset)."""
+    if link < 0:
+        p, q = pb.getBasePositionAndOrientation(body, physicsClientId=client)
+    else:
+        ls = pb.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=client)
+        p, q = ls[4], ls[5]
+    return np.asarray(p, float), quat.from_xyzw(np.asarray(q, float))
 
 
 def render(client: int, camera: str, t: float, p: np.ndarray, q: np.ndarray, k: Intrinsics,

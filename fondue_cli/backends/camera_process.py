@@ -270,13 +270,7 @@ class _Renderer:
         if spec.arm is None:
             return spec.world_pose()
         i = [a[0] for a in self.copy.arms].index(spec.arm)
-        j = self.link_index[i][spec.link or "panda_hand"]
-        if j < 0:
-            p, q = self.copy.arms[i][1], self.copy.arms[i][2]
-        else:
-            ls = pb.getLinkState(self.arms[i], j, computeForwardKinematics=True, physicsClientId=self.cid)
-            p, q = ls[4], ls[5]
-        return spec.world_pose(np.asarray(p, float), quat.from_xyzw(np.asarray(q, float)))
+        return spec.world_pose(*cam.link_pose(self.cid, self.arms[i], self.link_index[i][spec.link or "panda_hand"]))
 
     def render(self, spec: CameraSpec, t: float) -> Frame:
         p, q = self.pose(spec)

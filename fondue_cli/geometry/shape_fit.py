@@ -198,23 +198,17 @@ def _min_area_yaw(xy: np.ndarray) -> float:
 
 
 def _convex_hull(xy: np.ndarray) -> np.ndarray:
-    """Andrew's monotone chain: the hull's vertices counter-clockwise."""
+    """The hull's vertices counter-clockwise (scipy's Qhull); fewer than three points, or all
+    on a line, as they are."""
+    from scipy.spatial import ConvexHull, QhullError  # lazy: scipy.spatial, for a box's fit only
+
     pts = np.unique(np.round(xy, 9), axis=0)
     if len(pts) < 3:
         return pts
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def half(seq) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except QhullError:  # collinear: no area
+        return pts
 
 
 def _refine_sides(points: np.ndarray, c: np.ndarray, yaw: float, size: np.ndarray, zt: float,

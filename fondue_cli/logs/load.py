@@ -220,6 +220,22 @@ def _cameras(chans, schemas, data, camera_items, start_ns, factory, images, rec)
     return out
 
 
+def _each(topic: str, items, decode, rec) -> tuple[list[int], list]:
+    """(log times, ``decode(payload)``) of a channel's messages, leaving out those that do
+    not decode (named once in ``rec.damaged`` with their count)."""
+    t, out, bad, first = [], [], 0, None
+    for ns, b in items:
+        try:
+            out.append(decode(b))
+            t.append(ns)
+        except Exception as err:
+            bad, first = bad + 1, first or err
+    if bad:
+        assert first is not None
+        rec.damaged.append(_undecodable(topic, first, bad))
+    return t, out
+
+
 def _decoded(entry, factory, rec) -> tuple[np.ndarray, list]:
     """(log times, messages) of a protobuf channel, leaving out those that do not decode."""
     c, schema, items = entry
@@ -227,46 +243,28 @@ def _decoded(entry, factory, rec) -> tuple[np.ndarray, list]:
     if decode is None:
         rec.damaged.append(_undecodable(c.topic, ValueError(f"no decoder for {c.message_encoding}")))
         return np.zeros(0, np.int64), []
-    t, msgs, bad, first = [], [], 0, None
-    for ns, b in items:
-        try:
-            msgs.append(decode(b))
-            t.append(ns)
-        except Exception as err:
-            bad, first = bad + 1, first or err
-    if bad:
-        assert first is not None
-        rec.damaged.append(_undecodable(c.topic, first, bad))
+    t, msgs = _each(c.topic, items, decode, rec)
     return np.array(t, np.int64), msgs
 
 
 def _images(kind: str, entry, factory, rec) -> tuple[np.ndarray, list[np.ndarray]]:
     """(log times, arrays) of a camera's images of one kind; one that does not decode left out."""
     c, schema, items = entry
-    t, out, bad, first = [], [], 0, None
     decode_ros = None
     if kind == "depth" and schema is not None and schema.name == ch.IMAGE:
         from mcap_ros2._dynamic import generate_dynamic
 
         decode_ros = generate_dynamic(schema.name, schema.data.decode())[schema.name]
     decode_pb = factory.decoder_for(c.message_encoding, schema) if decode_ros is None and schema is not None else None
-    for ns, b in items:
-        try:
-            if decode_ros is not None:
-                image = _raw_image(decode_ros(b))
-            elif decode_pb is None:
-                raise ValueError(f"no decoder for {c.message_encoding} {schema.name if schema else ''}")
-            elif kind == "rgb":
-                image = _png(decode_pb(b).data)
-            else:
-                image = _raw_image(decode_pb(b))
-            out.append(image)
-            t.append(ns)
-        except Exception as err:
-            bad, first = bad + 1, first or err
-    if bad:
-        assert first is not None
-        rec.damaged.append(_undecodable(c.topic, first, bad))
+
+    def image(b: bytes) -> np.ndarray:
+        if decode_ros is not None:
+            return _raw_image(decode_ros(b))
+        if decode_pb is None:
+            raise ValueError(f"no decoder for {c.message_encoding} {schema.name if schema else ''}")
+        return _png(decode_pb(b).data) if kind == "rgb" else _raw_image(decode_pb(b))
+
+    t, out = _each(c.topic, items, image, rec)
     if out and len({a.shape for a in out}) > 1:  # sizes that change: the first size's only
         keep = [i for i, a in enumerate(out) if a.shape == out[0].shape]
         t, out = [t[i] for i in keep], [out[i] for i in keep]

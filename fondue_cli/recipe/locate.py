@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 
 from fondue_cli.backends import camera as cam
-from fondue_cli.backends.sim import pb
 from fondue_cli.geometry import pinhole
 from fondue_cli.geometry import quaternion as quat
 from fondue_cli.geometry import shape_fit as sf
@@ -74,9 +73,9 @@ class Estimate:
 
 
 def yaw_of(q: np.ndarray) -> float:
-    """The yaw of an upright orientation [w, x, y, z]: ``atan2(R₁₀, R₀₀)``."""
-    R = quat.to_matrix(np.asarray(q, float))
-    return math.atan2(float(R[1, 0]), float(R[0, 0]))
+    """The yaw of an upright orientation [w, x, y, z] (``atan2(R₁₀, R₀₀)``): its fixed-axis
+    yaw, :func:`~fondue_cli.geometry.quaternion.to_rpy`."""
+    return float(quat.to_rpy(np.asarray(q, float))[2])
 
 
 def labels(world: RecipeWorld) -> tuple[pinhole.Labels, dict[tuple[int, int], int]]:
@@ -102,12 +101,7 @@ def camera_pose(world: RecipeWorld, spec: CameraSpec) -> Pose:
         return spec.world_pose()
     a = world.arms[world.arm_names.index(spec.arm)]
     link = next(i for i, n in a.link_names.items() if n == spec.link)
-    if link < 0:
-        p, q = pb.getBasePositionAndOrientation(a.body, physicsClientId=world.cid)
-    else:
-        ls = pb.getLinkState(a.body, link, computeForwardKinematics=True, physicsClientId=world.cid)
-        p, q = ls[4], ls[5]
-    return spec.world_pose(np.asarray(p, float), quat.from_xyzw(q))
+    return spec.world_pose(*cam.link_pose(world.cid, a.body, link))
 
 
 def capture(world: RecipeWorld, spec: CameraSpec) -> tuple[pinhole.Frame, pinhole.Labels]:
