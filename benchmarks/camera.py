@@ -18,7 +18,9 @@ One table, all in one run (issue 17, item 3: rendered "not at the control loop's
    machine's other processes used meanwhile (in cores: the noise the timings carry); the
    renderer's start and its choice. Runs alternate (without, with, normal), medians over
    ``--repeat`` (--quick: one of each), min–max beside them, and the medians of the quiet
-   runs alone (the other processes used < 0.25 cores), when every kind has one.
+   runs alone (the other processes used < 0.25 cores), when every kind has one;
+3. the same run into an MCAP log as `fondue run --log` writes it, without and with the
+   cameras (every frame handed to the log's writer process on the loop's thread).
 
 Measured 2026-12-24 11:03 UTC on this 2-core machine, shared with other helpers whose
 processes used ~1.1 cores throughout (no quiet run), python benchmarks/camera.py::
@@ -53,6 +55,25 @@ the runs' spread), but when the spare core is taken by others the renderer gets 
 (all runs: ratio 0.94 with, 0.90 normal; p99 695 / 711 / 4317 µs; 23 of 30 frames with).
 The renderers are close at 320×240 (the CPU one ahead on the scene camera, EGL's llvmpipe on
 the wrists, depending on the moment); at 640×480 EGL takes half the CPU one's time.
+
+Measured again 2026-12-24 12:17 UTC, the machine quiet (others < 0.1 cores), --repeat 3, with
+the log rows (the writer's pipe widened to 1 MiB: before, with the default 64 KiB, a frame
+took eleven writes and the logged p99 rose from 744 (715–795) µs without the cameras to 1019
+(959–1436) µs with them)::
+
+    two-arms-meet, 4.0 s tracked, 3 run(s) each:           without / with / normal
+      real-time factor                                     6.60 (6.40–6.82) / 6.32 (6.04–6.32) / 6.45 (6.04–6.70)
+      ratio to without (target >= 0.5 at the defaults)     0.96 with, 0.98 normal
+      control cycle p99, µs                                323 (317–339) / 348 (339–354) / 335 (321–355)
+      frames taken (of due), with / normal                 30 (30) / 30 (30)
+      into an MCAP log (--log), without / with the cameras
+        real-time factor                                   5.93 / 6.11
+        ratio to without (target >= 0.5 at the defaults)   1.03
+        control cycle p50, p99 (min–max), max, µs          141, 719 (650–884), 4278 / 139, 709 (674–788), 2402
+        frames logged (of due)                             29 (30)
+
+The log itself doubles the control cycle's p99 (323 -> 719 µs: the samples' writer, not the
+cameras); the cameras' frames into it leave it as it was.
 """
 
 from __future__ import annotations
@@ -139,15 +160,20 @@ def _poses(copy):
     return np.array([list(b.position) + list(b.orientation) for b in copy.bodies])
 
 
-def one_run(plan, cameras, priority: str = "idle") -> dict:
+def one_run(plan, cameras, priority: str = "idle", log: bool = False) -> dict:
     """The run of ``plan`` on a fresh simulator, with ``cameras`` (a dict, maybe empty), the
-    renderer at ``priority`` (``idle``: the default, SCHED_IDLE; ``normal``: its full cost)."""
+    renderer at ``priority`` (``idle``: the default, SCHED_IDLE; ``normal``: its full cost);
+    ``log``: into an MCAP log as `fondue run --log` writes it (the samples, and every frame
+    handed to the log's writer on the loop's thread), in a temporary folder."""
+    import functools
     import os
+    import tempfile
 
     import numpy as np
 
     from fondue_cli.backends.camera_process import PRIORITY_ENV
     from fondue_cli.backends.sim import ArmSpec, SimBackend
+    from fondue_cli.logs.run_sink import McapSink
     from fondue_cli.run.loop import run_plan
 
     task = plan.task
@@ -158,15 +184,22 @@ def one_run(plan, cameras, priority: str = "idle") -> dict:
         stamps[k] = time.perf_counter()
 
     os.environ[PRIORITY_ENV] = priority  # the renderer process inherits it
+    folder = tempfile.TemporaryDirectory(prefix="fondue-bench-camera-")
+    sink = McapSink(Path(folder.name) / "run.mcap", task) if log else None
+    frame_sink = functools.partial(sink.write_frame, copy=False) if sink is not None else (lambda f: None)
+    labels_sink = sink.set_labels if sink is not None else None
     machine0, own0 = _cpu()
     w0 = time.perf_counter()
     with SimBackend(specs, dt=task.dt) as sim:
         t0 = time.perf_counter()
-        rig = sim.attach_cameras(cameras, lambda f: None) if cameras else None
+        rig = sim.attach_cameras(cameras, frame_sink, labels_sink=labels_sink) if cameras else None
         start_s = time.perf_counter() - t0
-        result = run_plan(plan, sim, on_cycle=on_cycle)
+        result = run_plan(plan, sim, on_cycle=on_cycle, sink=sink)
         if rig is not None:
             rig.close()
+    if sink is not None:
+        sink.finish()
+    folder.cleanup()
     os.environ.pop(PRIORITY_ENV, None)
     machine1, own1 = _cpu()
     others = max(0.0, (machine1 - machine0) - (own1 - own0)) / (time.perf_counter() - w0)
@@ -201,10 +234,13 @@ def main() -> None:
     rates = sorted({c.rate_hz for c in cameras.values()})
     sizes = sorted({(c.intrinsics.width, c.intrinsics.height) for c in cameras.values()})
     kinds = {"without": ({}, "idle"), "with": (cameras, "idle"), "normal": (cameras, "normal")}
-    runs: dict[str, list[dict]] = {k: [] for k in kinds}
+    logged = {"log": {}, "log+cams": cameras}  # the same into an MCAP log (`fondue run --log`)
+    runs: dict[str, list[dict]] = {k: [] for k in (*kinds, *logged)}
     for _ in range(repeat):
         for kind, (cams, priority) in kinds.items():
             runs[kind].append(one_run(plan, cams, priority))
+        for kind, cams in logged.items():
+            runs[kind].append(one_run(plan, cams, log=True))
 
     def med(key: str, which: str, among: dict[str, list[dict]] = runs) -> float:
         return statistics.median(r[key] for r in among[which])
@@ -243,6 +279,17 @@ def main() -> None:
         ("  frames per camera per wall second, with / normal",
          " / ".join(f"{med('frames', k) / len(cameras) / med('wall_s', k):.1f}" for k in ("with", "normal"))),
         ("  other processes' CPU meanwhile, cores", each("others", ".2f")),
+    ]
+    r_log = med("rtf", "log")
+    rows += [
+        ("  into an MCAP log (--log), without / with the cameras", ""),
+        ("    real-time factor", " / ".join(f"{med('rtf', k):.2f}" for k in logged)),
+        ("    ratio to without (target >= 0.5 at the defaults)", f"{med('rtf', 'log+cams') / r_log:.2f}"),
+        ("    control cycle p50, p99 (min–max), max, µs",
+         " / ".join(f"{med('p50', k):.0f}, {med('p99', k):.0f} ({min(r['p99'] for r in runs[k]):.0f}–"
+                    f"{max(r['p99'] for r in runs[k]):.0f}), {med('max', k):.0f}" for k in logged)),
+        ("    frames logged (of due)", f"{med('frames', 'log+cams'):.0f} "
+                                      f"({med('frames', 'log+cams') + med('dropped', 'log+cams'):.0f})"),
     ]
     quiet = {k: [r for r in v if r["others"] < QUIET] for k, v in runs.items()}
     if all(quiet.values()):

@@ -60,6 +60,7 @@ class BackgroundLogWriter:
         self._proc = subprocess.Popen([sys.executable, "-m", "fondue_cli.logs.background"],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
         assert self._proc.stdin is not None and self._proc.stdout is not None  # both piped
+        _widen(self._proc.stdin)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: str | None = None
         # the cameras' intrinsics (those of each one's first frame), checked here: a mistake
@@ -185,6 +186,23 @@ class BackgroundLogWriter:
             if exc is not None:
                 self.event(0.0, "error", f"{type(exc).__name__}: {exc}", level="error")
             self.close()
+
+
+#: The pipe's capacity asked for (Linux: F_SETPIPE_SZ, at most /proc/sys/fs/pipe-max-size,
+#: 1 MiB by default): a camera frame (~0.7 MB at 320×240) passes in one write instead of
+#: eleven of the default 64 KiB, each a handover of the GIL between the feeder thread and the
+#: control loop's.
+PIPE_BYTES = 1 << 20
+
+
+def _widen(stream) -> None:
+    """Ask for a pipe of :data:`PIPE_BYTES` (where the system allows it; else as it is)."""
+    import fcntl
+
+    try:
+        fcntl.fcntl(stream.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except OSError:
+        pass  # a smaller limit, or not Linux: more writes per frame, nothing else
 
 
 def _send(stream, item) -> None:
